@@ -1,0 +1,140 @@
+"""Small shared helpers for reading TOML configuration and writing files atomically.
+
+Used by every layer (gain sets, robot profiles, scenarios, reports); lives in the lowest layer so
+that all of them may import it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import tomllib
+from collections.abc import Iterable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ConfigError",
+    "read_toml",
+    "resolve_source",
+    "check_keys",
+    "get_number",
+    "atomic_write_text",
+    "atomic_write_bytes",
+    "builtin_names",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value or file is malformed; the message names the field."""
+
+
+def builtin_names(package: str, folder: str) -> list[str]:
+    """Names (file stems) of the TOML files shipped in ``package/folder``."""
+    root = resources.files(package).joinpath(folder)
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve_source(name_or_path: str | os.PathLike[str], package: str, folder: str, kind: str) -> tuple[str, str]:
+    """Return ``(text, origin)`` of a built-in by name or a TOML file by path.
+
+    Raises
+    ------
+    ConfigError
+        If the name is not a built-in and no such file exists.
+    """
+    s = os.fspath(name_or_path)
+    builtins = builtin_names(package, folder)
+    if s in builtins:
+        res = resources.files(package).joinpath(folder, s + ".toml")
+        return res.read_text(encoding="utf-8"), f"built-in:{s}"
+    path = Path(s)
+    if path.exists() and not path.is_dir():
+        try:
+            return path.read_text(encoding="utf-8"), str(path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{kind}: cannot read {s!r}: {exc}") from exc
+    raise ConfigError(
+        f"{kind}: expected a built-in name ({', '.join(builtins)}) or a path to a TOML file, got {s!r}"
+    )
+
+
+def read_toml(text: str, origin: str, kind: str) -> dict[str, Any]:
+    """Parse TOML text; a syntax error becomes a one-line :class:`ConfigError`."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{kind}: malformed TOML in {origin}: {exc}") from exc
+
+
+def check_keys(table: Mapping[str, Any], allowed: Iterable[str], where: str, required: Iterable[str] = ()) -> None:
+    """Reject unknown keys (naming the accepted ones) and missing required keys."""
+    allowed = list(allowed)
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}.{key}: unknown key; accepted keys are {', '.join(allowed)}")
+    for key in required:
+        if key not in table:
+            raise ConfigError(f"{where}.{key}: required key is missing")
+
+
+def get_number(
+    table: Mapping[str, Any],
+    key: str,
+    where: str,
+    *,
+    unit: str = "",
+    positive: bool = False,
+    nonnegative: bool = False,
+    default: float | None = None,
+) -> float:
+    """Read a finite real number from a table, with a message naming field, expectation and value."""
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{where}.{key}: required key is missing")
+        return float(default)
+    value = table[key]
+    return check_number(value, f"{where}.{key}", unit=unit, positive=positive, nonnegative=nonnegative)
+
+
+def check_number(value: Any, field: str, *, unit: str = "", positive: bool = False, nonnegative: bool = False) -> float:
+    """Validate one number; raise :class:`ConfigError` naming ``field``."""
+    kind = "a positive" if positive else "a non-negative" if nonnegative else "a finite"
+    expected = f"{kind} number" + (f" in {unit}" if unit else "")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{field}: expected {expected}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0):
+        raise ConfigError(f"{field}: expected {expected}, got {value!r}")
+    return v
+
+
+def _atomic_write(path: str | os.PathLike[str], data: bytes) -> Path:
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return target
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write text to ``path`` through a temporary file and an atomic rename."""
+    return _atomic_write(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write bytes to ``path`` through a temporary file and an atomic rename."""
+    return _atomic_write(path, data)

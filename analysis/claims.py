@@ -1,0 +1,88 @@
+"""The :class:`Claim`: one checked statement about a gain set, with its evidence."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["Claim", "METHODS"]
+
+#: The methods a claim can be established by, from strongest to weakest.
+METHODS = {
+    "symbolic": "proved with sympy for symbolic positive constants",
+    "exact-arithmetic": "decided in exact rational / ball arithmetic on the given constants",
+    "interval-rigorous": "proved by branch and bound in arb ball arithmetic with outward rounding (a proof over the box, not a sample)",
+    "numeric": "computed in floating point (eigenvalues, root finding)",
+    "sampled": "checked on a dense sample of states (evidence, not a proof)",
+    "simulated": "observed in closed-loop simulation (evidence, not a proof)",
+}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A statement about a gain set, whether it holds, and how that was established.
+
+    Parameters
+    ----------
+    id : str
+        Stable identifier (``"omega_bound"``, ...).
+    statement : str
+        What is claimed, in one sentence.
+    holds : bool
+        Whether the check established the statement.
+    margin : float or None
+        Signed distance to failure in the claim's own unit (positive: holds with room).
+    method : str
+        One or more keys of :data:`METHODS` joined by ``" + "``.
+    detail : str
+        One-paragraph human explanation of the result.
+    assumptions : tuple of str
+        What the result assumes.
+    evidence : dict
+        Supporting data: LaTeX of the key expressions, numbers, cross-check errors.
+    counterexample : dict or None
+        A state (or constant set) that violates the statement, when it fails.
+    seconds : float
+        Time taken by the check.
+    """
+
+    id: str
+    statement: str
+    holds: bool
+    margin: float | None
+    method: str
+    detail: str
+    assumptions: tuple[str, ...] = ()
+    evidence: dict[str, Any] = field(default_factory=dict)
+    counterexample: dict[str, Any] | None = None
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (non-finite floats become strings)."""
+        return {
+            "id": self.id,
+            "statement": self.statement,
+            "holds": bool(self.holds),
+            "margin": _jsonable(self.margin),
+            "method": self.method,
+            "detail": self.detail,
+            "assumptions": list(self.assumptions),
+            "evidence": _jsonable(self.evidence),
+            "counterexample": _jsonable(self.counterexample),
+            "seconds": round(float(self.seconds), 4),
+        }
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "tolist"):
+        return _jsonable(v.tolist())
+    if isinstance(v, bool) or v is None or isinstance(v, (int, str)):
+        return v
+    if isinstance(v, float):
+        return v if math.isfinite(v) else str(v)
+    return str(v)

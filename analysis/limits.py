@@ -1,0 +1,58 @@
+"""The few robot and task limits the analysis needs, as plain numbers."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._io import check_number
+
+__all__ = ["Limits"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits a gain set is checked against (SI units, radians).
+
+    Parameters
+    ----------
+    omega_max : float, rad/s
+        Largest admissible ``|omega|`` (the paper's ``omega_max``).
+    wheel_speed_max : float, m/s
+        Largest admissible wheel rim speed; ``inf`` disables the wheel-speed claim.
+    track_width : float, m
+        Distance between the wheels; a wheel moves at ``u +- omega track/2``.
+    validity_angle : float, rad
+        Largest ``|phi|`` at which the side sonars still return an echo (the paper: 17 deg).
+    clearance : float, m
+        Largest ``|x_tilde|`` before the footprint touches a wall: corridor half-width minus the
+        footprint radius (or wall distance minus radius when following a wall).
+    dt : float, s
+        Control period (0: continuous-time only).
+    x_operating : float, m
+        Half-width of the operating set in ``x_tilde`` used by the sampled bounds
+        (defaults to ``clearance``).
+    """
+
+    omega_max: float
+    wheel_speed_max: float = math.inf
+    track_width: float = 0.0
+    validity_angle: float = math.pi / 2
+    clearance: float = math.inf
+    dt: float = 0.0
+    x_operating: float | None = None
+
+    def __post_init__(self) -> None:
+        check_number(self.omega_max, "Limits.omega_max", unit="rad/s", positive=True)
+        if not (isinstance(self.wheel_speed_max, (int, float)) and self.wheel_speed_max > 0):
+            raise ValueError(f"Limits.wheel_speed_max: expected a positive number in m/s, got {self.wheel_speed_max!r}")
+        check_number(self.track_width, "Limits.track_width", unit="m", nonnegative=True)
+        check_number(self.validity_angle, "Limits.validity_angle", unit="rad", positive=True)
+        if not (isinstance(self.clearance, (int, float)) and self.clearance > 0):
+            raise ValueError(f"Limits.clearance: expected a positive number in m, got {self.clearance!r}")
+        check_number(self.dt, "Limits.dt", unit="s", nonnegative=True)
+
+    @property
+    def x_op(self) -> float:
+        """Operating half-width in ``x_tilde`` (m)."""
+        return float(self.x_operating if self.x_operating is not None else self.clearance)

@@ -1,0 +1,193 @@
+"""The certified region of attraction: the largest sublevel set {V <= c} inside the constraints.
+
+Because ``V = phi^2/2 + G(x)`` is separable with ``G`` even and increasing in ``|x|``, the smallest
+value of V on the boundary of each constraint is available in closed form:
+
+- ``|x| <= X`` (wall clearance) and ``u > 0`` (``|x| < u_d/k``): ``min V = G(X)``;
+- ``|phi| <= Phi`` (sonar validity, ``pi/2`` for ``u > 0``): ``min V = Phi^2/2``.
+
+So ``c* = min`` over the constraints. The set {V <= c*} is positively invariant because V' <= 0
+(claim ``lyapunov_decrease``), and inside it the LaSalle argument applies (``c* < c_L``), so it is a
+certified region of attraction in which the robot never touches a wall and never leaves sonar
+validity. The containment is re-checked in arb interval arithmetic and by dense sampling.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from . import law
+from .backend import ARB, NUMPY
+from .claims import Claim
+from .interval import ball, lower, upper
+from .limits import Limits
+
+__all__ = ["Region", "certify_region", "x_extent", "check_certified_region"]
+
+
+@dataclass(frozen=True)
+class Region:
+    """A certified sublevel set {V <= c}.
+
+    Attributes
+    ----------
+    c : float
+        The level.
+    x_extent : float, m
+        Largest ``|x_tilde|`` in the set (at ``phi = 0``).
+    phi_extent : float, rad
+        Largest ``|phi|`` in the set (at ``x_tilde = 0``).
+    binding : str
+        The constraint that fixes ``c``.
+    levels : dict
+        The level each constraint alone would allow.
+    """
+
+    c: float
+    x_extent: float
+    phi_extent: float
+    binding: str
+    levels: dict[str, float]
+
+    def contains(self, x_tilde: Any, phi: Any, gains: Any) -> np.ndarray:
+        """Whether states lie in the set (vectorised)."""
+        return np.asarray(law.lyapunov(np.asarray(x_tilde, float), np.asarray(phi, float), gains, NUMPY) <= self.c)
+
+
+def x_extent(gains: Any, c: float) -> float:
+    """``|x|`` where ``G(x) = c`` (inverse of the integral term of V); ``inf`` for ``c = inf``."""
+    if not math.isfinite(c):
+        return math.inf
+    if c <= 0:
+        return 0.0
+    f = lambda s: float(law.lyapunov_integral(s, gains, NUMPY)) - c  # noqa: E731
+    hi = 1.0
+    while f(hi) < 0:
+        hi *= 2
+    return float(brentq(f, 0.0, hi, xtol=1e-14, rtol=1e-14))
+
+
+def certify_region(gains: Any, limits: Limits) -> Region:
+    """Largest {V <= c} inside ``u > 0``, ``|phi| < pi/2``, ``|phi| <= validity_angle``, ``|x| <= clearance``.
+
+    Examples
+    --------
+    >>> from corridornav.analysis import Limits, load_gains
+    >>> r = certify_region(load_gains("paper"), Limits(omega_max=1.05, validity_angle=math.radians(17)))
+    >>> round(r.c, 5), round(r.x_extent, 4), r.binding
+    (0.04402, 0.5065, 'sonar_validity')
+    """
+    G = lambda s: float(law.lyapunov_integral(s, gains, NUMPY))  # noqa: E731
+    levels = {
+        "forward_motion": G(gains.u_d / gains.k) if gains.k > 0 else math.inf,
+        "heading_below_90deg": (math.pi / 2) ** 2 / 2,
+        "sonar_validity": limits.validity_angle**2 / 2,
+        "wall_clearance": G(limits.clearance) if math.isfinite(limits.clearance) else math.inf,
+    }
+    binding = min(levels, key=levels.__getitem__)
+    c = levels[binding]
+    if binding in ("forward_motion", "heading_below_90deg"):
+        c = math.nextafter(c, 0.0) * (1 - 1e-12)  # these constraints are strict inequalities
+    return Region(c=c, x_extent=x_extent(gains, c), phi_extent=math.sqrt(2 * c), binding=binding, levels=levels)
+
+
+def _interval_containment(gains: Any, limits: Limits, region: Region, depth: int = 8) -> dict[str, Any]:
+    """Interval re-check of the containment, independent of the closed forms.
+
+    Recursively splits a box around the set; a box is *proved* if it lies entirely outside
+    {V <= c} or entirely inside every constraint (arb, outward rounding). Boxes still undecided at
+    full depth touch the boundary where the set is tangent to the binding constraint; for each,
+    the centre is checked and the largest possible constraint violation (its width) is reported.
+    A centre inside the set that violates a constraint is a counterexample.
+    """
+    A = ARB.get()
+    xb = region.x_extent * 1.02 + 1e-9
+    pb = region.phi_extent * 1.02 + 1e-9
+    stats = {"proved": 0, "undecided": 0, "failed": 0, "undecided_width": 0.0, "counterexample": None}
+
+    def point_ok(xm: float, pm: float) -> bool:
+        return bool(abs(xm) <= limits.clearance and abs(pm) <= limits.validity_angle and abs(pm) < math.pi / 2
+                    and float(law.linear_speed(xm, pm, gains, NUMPY, clip=False)) > 0)
+
+    def visit(x0: float, x1: float, p0: float, p1: float, d: int) -> None:
+        X, P = ball(x0, x1), ball(p0, p1)
+        if lower(law.lyapunov(X, P, gains, A)) > region.c or (
+            upper(abs(X)) <= limits.clearance and upper(abs(P)) <= limits.validity_angle
+            and upper(abs(P)) < math.pi / 2 and lower(law.linear_speed(X, P, gains, A, clip=False)) > 0
+        ):
+            stats["proved"] += 1
+            return
+        xm, pm = (x0 + x1) / 2, (p0 + p1) / 2
+        if d == 0:
+            if float(law.lyapunov(xm, pm, gains, NUMPY)) <= region.c and not point_ok(xm, pm):
+                stats["failed"] += 1
+                stats["counterexample"] = {"x_tilde": xm, "phi": pm}
+            else:
+                stats["undecided"] += 1
+                stats["undecided_width"] = max(stats["undecided_width"], x1 - x0, p1 - p0)
+            return
+        for a, b in ((x0, xm), (xm, x1)):
+            for q, r in ((p0, pm), (pm, p1)):
+                visit(a, b, q, r, d - 1)
+
+    visit(-xb, xb, -pb, pb, depth)
+    return stats
+
+
+def check_certified_region(gains: Any, limits: Limits, envelope: tuple[float, float] | None = None, seed: int = 0) -> Claim:
+    """Claim ``certified_region``; ``envelope = (x0, phi0)`` additionally requires the box of initial
+    states ``|x| <= x0, |phi| <= phi0`` to lie inside the certified set."""
+    t0 = time.perf_counter()
+    reg = certify_region(gains, limits)
+    iv = _interval_containment(gains, limits, reg)
+    ok_iv = iv["failed"] == 0
+    rng = np.random.default_rng(seed)
+    xs = rng.uniform(-reg.x_extent * 1.2, reg.x_extent * 1.2, 40000)
+    ps = rng.uniform(-reg.phi_extent * 1.2, reg.phi_extent * 1.2, 40000)
+    inside = reg.contains(xs, ps, gains)
+    u = law.linear_speed(xs[inside], ps[inside], gains, NUMPY, clip=False)
+    vdot = law.lyapunov_rate(xs[inside], ps[inside], gains, NUMPY)
+    ok_sample = bool(np.all(np.abs(xs[inside]) <= limits.clearance) and np.all(np.abs(ps[inside]) <= limits.validity_angle)
+                     and np.all(u > 0) and np.all(vdot <= 1e-15))
+    env_ok, env_v = True, None
+    if envelope is not None:
+        env_v = float(law.lyapunov(envelope[0], envelope[1], gains, NUMPY))  # max of V on the box (V grows in |x|, |phi|)
+        env_ok = env_v <= reg.c
+    holds = bool(reg.c > 0 and ok_iv and ok_sample and env_ok)
+    levels_txt = ", ".join(f"{k} {v:.5g}" for k, v in reg.levels.items())
+    detail = (
+        f"c = {reg.c:.5g}, bound by {reg.binding} (levels each constraint allows: {levels_txt}). The set reaches "
+        f"|x_tilde| <= {reg.x_extent:.4g} m at phi = 0 and |phi| <= {math.degrees(reg.phi_extent):.3g} deg at x_tilde = 0; since "
+        f"V' <= 0 it is positively invariant and, with c below c_L, a region of attraction in which the robot keeps "
+        f"{limits.clearance:.3g} m of wall clearance and |phi| <= {math.degrees(limits.validity_angle):.3g} deg of sonar validity. "
+        f"Containment re-checked in interval arithmetic ({iv['proved']} boxes proved, {iv['failed']} failed, {iv['undecided']} "
+        f"undecided boxes of width <= {iv['undecided_width']:.2g} where the set touches the binding constraint, decided by the "
+        f"closed form) and on {int(inside.sum())} sampled states."
+    )
+    cex = None if iv["counterexample"] is None else {"kind": "state", **iv["counterexample"]}
+    if envelope is not None:
+        detail += (f" Initial-error envelope |x| <= {envelope[0]:.3g} m, |phi| <= {math.degrees(envelope[1]):.3g} deg: "
+                   f"max V = {env_v:.5g} " + ("inside." if env_ok else "NOT inside the certified set."))
+        if not env_ok:
+            cex = {"kind": "state", "x_tilde": envelope[0], "phi": envelope[1], "V": env_v, "c": reg.c}
+    return Claim(
+        id="certified_region",
+        statement="{V <= c} lies inside u > 0, |phi| < pi/2, |phi| <= validity angle and |x_tilde| <= wall clearance, "
+        "so it is a certified region of attraction",
+        holds=holds,
+        margin=reg.c,
+        method="symbolic + interval-rigorous + sampled",
+        detail=detail,
+        assumptions=("continuous-time loop with the true state (sampling: see sampled_data_decrease)",
+                     f"wall clearance {limits.clearance:.4g} m = corridor half-width - footprint radius"),
+        evidence={"c": reg.c, "x_extent": reg.x_extent, "phi_extent": reg.phi_extent, "binding": reg.binding,
+                  "levels": reg.levels, "interval": iv, "envelope_V": env_v},
+        counterexample=cex,
+        seconds=time.perf_counter() - t0,
+    )
