@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+import tempfile
 
 import pytest
 
@@ -8,7 +9,9 @@ from corridornav.cli import main
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "corridornav", *args], capture_output=True, text=True, timeout=300)
+    # run outside the checkout so that the installed package, not the source folder, is imported
+    return subprocess.run([sys.executable, "-m", "corridornav", *args], capture_output=True, text=True, timeout=300,
+                          cwd=tempfile.gettempdir())
 
 
 def test_help_and_version():
