@@ -145,7 +145,7 @@ def check_omega_bound(g: Any, limits: Limits) -> Claim:
         margin=margin,
         method="symbolic + exact-arithmetic + interval-rigorous",
         detail=detail,
-        assumptions=("0 <= u <= u_d: eq. (9) clipped at 0 with k >= 0",),
+        assumptions=("0 <= u <= u_d: eq. (9) kept in [0, u_d] (analysis/law.py linear_speed)",),
         evidence={"k1_plus_k2_ud": float(bound), "omega_max": limits.omega_max, "rigorous_sup_on_operating_set": tight,
                   "sup_lower": res.lower, "boxes": res.boxes, "worst_state": worst,
                   "bound_latex": r"|\omega| \le k_1\frac{|\varphi|}{a_1+|\varphi|} + k_2\frac{|\tilde x|\,u}{a_2+|\tilde x|}\left|\frac{\sin\varphi}{\varphi}\right| < k_1 + k_2 u_d"},
@@ -227,7 +227,7 @@ def check_wheel_speed_bound(g: Any, limits: Limits, with_avoidance: bool = False
             f"(interval branch and bound; best state {res.lower:.4g} m/s at x = {worst['x_tilde']:.3g}, phi = {worst['phi']:.3g}); "
             f"limit {limits.wheel_speed_max:.4g} m/s, margin {margin:+.4g} m/s. The crude bound u_d + (k1 + k2 u_d) track/2 = {simple:.4g} m/s."
         ),
-        assumptions=(f"track width {limits.track_width} m", "u from eq. (9) clipped at 0") + (("avoidance term at its maximum",) if with_avoidance else ()),
+        assumptions=(f"track width {limits.track_width} m", "u from eq. (9) kept in [0, u_d]") + (("avoidance term at its maximum",) if with_avoidance else ()),
         evidence={"sup": sup, "crude_bound": simple, "boxes": res.boxes},
         counterexample=cex,
         seconds=time.perf_counter() - t0,

@@ -139,7 +139,7 @@ def prove_lyapunov_decrease(gains: Any, seed: int = 0) -> Claim:
         detail=(
             "sympy computes grad V . f from the law code with u a free symbol and simplifies it to -k_phi(phi) phi^2 "
             "on both branches of |x| and at phi = 0; the identity needs no property of u, so it holds for eq. (9) "
-            f"clipped at 0. Central differences of V along the numpy closed loop at 4000 random states: max error {num_err:.1e}."
+            f"kept in [0, u_d]. Central differences of V along the numpy closed loop at 4000 random states: max error {num_err:.1e}."
         ),
         assumptions=("k1, a1 > 0 so k_phi > 0 (eq. 7)",),
         evidence={"Vdot_latex": sp.latex(target), "branch_checks": oks, "numeric_max_error": num_err},
@@ -202,7 +202,7 @@ def prove_lasalle_invariance(gains: Any, seed: int = 0) -> Claim:
         xe = gains.u_d / gains.k
         detail = (
             f"In {{V' = 0}} = {{phi = 0}} the closed loop gives phi' = -k_x(x) x u(x, 0), which also vanishes where "
-            f"u = u_d - k|x| = 0, i.e. at |x| = u_d/k = {xe:.4g} m (with u clipped at 0: every |x| >= {xe:.4g} m on phi = 0). "
+            f"u = u_d - k|x| = 0, i.e. at |x| = u_d/k = {xe:.4g} m (with u kept >= 0: every |x| >= {xe:.4g} m on phi = 0). "
             f"Those points are equilibria (residual {eq_resid:.1e}), so the paper's 'globally asymptotically stable' is false for k > 0. "
             f"LaSalle holds on the sublevel set {{V < c_L}}, c_L = V(u_d/k, 0) = {c_L:.5g}: it is compact, positively "
             f"invariant and meets {{phi = 0}} only where u > 0. 8 trajectories from V = {c_test:.4g} end within {final_norm:.1e} of the origin."
@@ -217,7 +217,7 @@ def prove_lasalle_invariance(gains: Any, seed: int = 0) -> Claim:
         margin=c_L,
         method="symbolic + numeric",
         detail=detail,
-        assumptions=("continuous-time loop (eq. 4) with the true state fed back", "u from eq. (9), clipped at 0"),
+        assumptions=("continuous-time loop (eq. 4) with the true state fed back", "u from eq. (9), kept in [0, u_d]"),
         evidence={
             "phidot_on_axis_latex": sp.latex(sp.simplify(phidot_axis)),
             "roots_latex": roots_tex,

@@ -88,6 +88,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if args.json:
         atomic_write_text(args.json, json.dumps(report.to_dict(), indent=2) + "\n")
         print(f"\nwrote {args.json}")
+    if args.html or args.md:
+        from corridornav.verification.report import build_document, write_report
+
+        doc = build_document(report)
+        for path in write_report(doc, html_path=args.html, md_path=args.md):
+            print(f"wrote {path}")
     print(f"\n{'all claims hold' if report.all_hold else 'some claims FAIL'}")
     return EXIT_OK if report.all_hold else EXIT_FAIL
 
@@ -122,6 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial-error envelope the certified region must cover, e.g. 0.3,5")
     v.add_argument("--seed", type=int, default=0, help="seed of the random cross-checks")
     v.add_argument("--json", metavar="PATH", help="write the claims as JSON")
+    v.add_argument("--html", metavar="PATH", help="write the verification report as one self-contained HTML file")
+    v.add_argument("--md", metavar="PATH", help="write the verification report as Markdown (figures beside it)")
     v.set_defaults(func=_cmd_verify)
 
     s = sub.add_parser("show", help="print a built-in gain set or robot as the TOML that --gains / --robot accept")
