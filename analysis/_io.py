@@ -17,13 +17,13 @@ from typing import Any
 
 __all__ = [
     "ConfigError",
-    "read_toml",
-    "resolve_source",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "builtin_names",
     "check_keys",
     "get_number",
-    "atomic_write_text",
-    "atomic_write_bytes",
-    "builtin_names",
+    "read_toml",
+    "resolve_source",
 ]
 
 

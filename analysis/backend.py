@@ -13,12 +13,13 @@ elementary operations below. Each :class:`Backend` supplies them for one kind of
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Backend", "NUMPY", "SYMPY", "CASADI", "ARB", "backend_of"]
+__all__ = ["ARB", "CASADI", "NUMPY", "SYMPY", "Backend", "backend_of"]
 
 
 @dataclass(frozen=True)

@@ -23,13 +23,13 @@ from .interval import MaxResult, interval_maximize
 from .limits import Limits
 
 __all__ = [
-    "omega_sup",
     "avoidance_sup",
-    "wheel_speed_sup",
     "check_omega_bound",
     "check_omega_bound_with_avoidance",
-    "check_wheel_speed_bound",
     "check_turn_rate_limit",
+    "check_wheel_speed_bound",
+    "omega_sup",
+    "wheel_speed_sup",
 ]
 
 

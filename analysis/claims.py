@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Claim", "METHODS"]
+__all__ = ["METHODS", "Claim"]
 
 #: The methods a claim can be established by, from strongest to weakest.
 METHODS = {

@@ -9,7 +9,7 @@ from typing import Any
 
 from ._io import ConfigError, builtin_names, check_keys, check_number, get_number, read_toml, resolve_source
 
-__all__ = ["GainSet", "load_gains", "gains_from_dict", "gains_to_toml", "builtin_gains"]
+__all__ = ["GainSet", "builtin_gains", "gains_from_dict", "gains_to_toml", "load_gains"]
 
 _LAW_KEYS = ("k1", "k2", "a1", "a2", "k", "u_d")
 _AVOID_KEYS = ("k_psi", "gamma", "B", "K", "a", "b", "d_min", "d_max")
@@ -98,7 +98,7 @@ class GainSet:
         """Largest ``|psi|`` the impedance filter can produce from rest: ``a / K`` (rad)."""
         return self.a / self.K
 
-    def replace(self, **changes: Any) -> "GainSet":
+    def replace(self, **changes: Any) -> GainSet:
         """A copy with some constants changed (validated again)."""
         return replace(self, **changes)
 

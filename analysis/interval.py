@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import flint
 
-__all__ = ["ball", "upper", "lower", "MaxResult", "interval_maximize"]
+__all__ = ["MaxResult", "ball", "interval_maximize", "lower", "upper"]
 
 
 def ball(lo: float, hi: float) -> flint.arb:

@@ -31,21 +31,21 @@ import numpy as np
 from .backend import NUMPY, Backend, backend_of
 
 __all__ = [
+    "avoidance_turn_rate",
+    "closed_loop_rhs",
+    "commands",
+    "corridor_rhs",
     "k_phi",
     "k_x",
-    "linear_speed",
-    "turn_rate",
     "law",
-    "commands",
-    "closed_loop_rhs",
-    "corridor_rhs",
-    "unicycle_rhs",
+    "linear_speed",
     "lyapunov",
     "lyapunov_integral",
     "lyapunov_rate",
-    "wall_error",
-    "avoidance_turn_rate",
     "sampled_step",
+    "turn_rate",
+    "unicycle_rhs",
+    "wall_error",
 ]
 
 

@@ -16,7 +16,7 @@ from .backend import SYMPY
 from .claims import Claim
 from .limits import Limits
 
-__all__ = ["Linearisation", "linearise", "sampled_matrix", "max_stable_dt", "check_linearisation"]
+__all__ = ["Linearisation", "check_linearisation", "linearise", "max_stable_dt", "sampled_matrix"]
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ def linearise(gains: Any) -> Linearisation:
     x, phi = sp.symbols("x phi", real=True)
     xd, pd = law.closed_loop_rhs(x, phi, gains, SYMPY, clip=False)
     # d sinc/d phi = cos/phi - sin/phi^2 is 0/0 at phi = 0 as written: take the limit.
-    at0 = lambda e: float(sp.limit(e.subs(x, 0).replace(sp.sinc, lambda a: sp.sin(a) / a), phi, 0))  # noqa: E731
+    at0 = lambda e: float(sp.limit(e.subs(x, 0).replace(sp.sinc, lambda a: sp.sin(a) / a), phi, 0))
     J = sp.Matrix([xd, pd]).jacobian([x, phi])
     A = np.array([[at0(J[i, j]) for j in range(2)] for i in range(2)])
     _, w = law.law(x, phi, gains, SYMPY, clip=False)
@@ -81,7 +81,7 @@ def sampled_matrix(gains: Any, dt: float) -> np.ndarray:
 
 def max_stable_dt(gains: Any, hi: float = 100.0) -> float:
     """Largest ``dt`` for which the linearised sampled loop has spectral radius < 1 (bisection)."""
-    rho = lambda dt: float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(gains, dt)))))  # noqa: E731
+    rho = lambda dt: float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(gains, dt)))))
     lo = 1e-6
     if rho(hi) < 1:
         return hi

@@ -20,11 +20,11 @@ from .backend import NUMPY, SYMPY
 from .claims import Claim
 
 __all__ = [
-    "symbols",
-    "prove_lyapunov_positive_definite",
-    "prove_lyapunov_decrease",
-    "prove_lasalle_invariance",
     "lasalle_level",
+    "prove_lasalle_invariance",
+    "prove_lyapunov_decrease",
+    "prove_lyapunov_positive_definite",
+    "symbols",
 ]
 
 
@@ -50,7 +50,7 @@ def prove_lyapunov_positive_definite(gains: Any, seed: int = 0) -> Claim:
     p, s = S.p, S.s
     eta = sp.Symbol("eta", real=True)
     closed = law.lyapunov_integral(s, p, SYMPY)  # the law's own closed form, x = s > 0
-    integrand = (k_x_eta := law.k_x(eta, p, SYMPY)) * eta
+    integrand = law.k_x(eta, p, SYMPY) * eta
     integral_pos = sp.integrate(integrand.subs(sp.Abs(eta), eta), (eta, 0, s))
     # x = -s: int_0^{-s} k_x(eta) eta d eta = int_0^s k_x(t) t dt (eta = -t, integrand odd)
     t = sp.Symbol("t", positive=True)

@@ -28,7 +28,7 @@ from .claims import Claim
 from .interval import ball, lower, upper
 from .limits import Limits
 
-__all__ = ["Region", "certify_region", "x_extent", "check_certified_region"]
+__all__ = ["Region", "certify_region", "check_certified_region", "x_extent"]
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ def x_extent(gains: Any, c: float) -> float:
         return math.inf
     if c <= 0:
         return 0.0
-    f = lambda s: float(law.lyapunov_integral(s, gains, NUMPY)) - c  # noqa: E731
+    f = lambda s: float(law.lyapunov_integral(s, gains, NUMPY)) - c
     hi = 1.0
     while f(hi) < 0:
         hi *= 2
@@ -83,7 +83,7 @@ def certify_region(gains: Any, limits: Limits) -> Region:
     >>> round(r.c, 5), round(r.x_extent, 4), r.binding
     (0.04402, 0.5065, 'sonar_validity')
     """
-    G = lambda s: float(law.lyapunov_integral(s, gains, NUMPY))  # noqa: E731
+    G = lambda s: float(law.lyapunov_integral(s, gains, NUMPY))
     levels = {
         "forward_motion": G(gains.u_d / gains.k) if gains.k > 0 else math.inf,
         "heading_below_90deg": (math.pi / 2) ** 2 / 2,

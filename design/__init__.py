@@ -7,4 +7,16 @@ from .interface import MODES, BatchController, Command, Observation, TrueStateCo
 from .robot import OdometryModel, RobotProfile, SonarRing, builtin_robots, load_robot, robot_from_dict
 
 __all__ = [
-    "MODES", "BatchController", "Command", "Observation", "TrueStateController", "saturate","OdometryModel", "RobotProfile", "SonarRing", "builtin_robots", "load_robot", "robot_from_dict"]
+    "MODES",
+    "BatchController",
+    "Command",
+    "Observation",
+    "OdometryModel",
+    "RobotProfile",
+    "SonarRing",
+    "TrueStateController",
+    "builtin_robots",
+    "load_robot",
+    "robot_from_dict",
+    "saturate",
+]

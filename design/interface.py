@@ -16,13 +16,12 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-
 from corridornav.analysis import GainSet, commands
 from corridornav.analysis.law import wall_error  # noqa: F401  (re-exported for controllers)
 
 from .robot import RobotProfile
 
-__all__ = ["MODES", "Observation", "Command", "BatchController", "TrueStateController", "saturate"]
+__all__ = ["MODES", "BatchController", "Command", "Observation", "TrueStateController", "saturate"]
 
 #: Navigation modes: centre the corridor, or follow the wall on the left / right at ``d_wall``.
 MODES = ("corridor", "wall-left", "wall-right")

@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import (
     ConfigError,
     builtin_names,
@@ -20,7 +19,7 @@ from corridornav.analysis._io import (
 )
 from corridornav.analysis.limits import Limits
 
-__all__ = ["SonarRing", "OdometryModel", "RobotProfile", "load_robot", "robot_from_dict", "builtin_robots"]
+__all__ = ["OdometryModel", "RobotProfile", "SonarRing", "builtin_robots", "load_robot", "robot_from_dict"]
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-
 from corridornav.analysis import load_gains
 from corridornav.design import load_robot
 

@@ -7,11 +7,10 @@ import math
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis import GainSet, Limits, certify_region, law
 from corridornav.analysis.backend import NUMPY
 
-__all__ = ["png_bytes", "phase_plane_figure", "sampled_trajectories"]
+__all__ = ["phase_plane_figure", "png_bytes", "sampled_trajectories"]
 
 
 def png_bytes(fig: Any, dpi: int = 110) -> bytes:

@@ -21,14 +21,22 @@ from pathlib import Path
 from typing import Any
 
 from corridornav.analysis import certify_region
-from corridornav.analysis._io import atomic_write_bytes, atomic_write_text
+from corridornav.analysis._io import atomic_write_bytes
 from corridornav.analysis.claims import METHODS, _jsonable
 
 from .figures import phase_plane_figure
 from .verify import Report
 
-__all__ = ["Figure", "Section", "ReportDocument", "build_document", "render_html", "render_markdown", "write_report",
-           "proof_steps"]
+__all__ = [
+    "Figure",
+    "ReportDocument",
+    "Section",
+    "build_document",
+    "proof_steps",
+    "render_html",
+    "render_markdown",
+    "write_report",
+]
 
 
 @dataclass(frozen=True)
@@ -49,19 +57,19 @@ class Section:
     title: str
     blocks: list[tuple[Any, ...]] = field(default_factory=list)
 
-    def p(self, text: str) -> "Section":
+    def p(self, text: str) -> Section:
         self.blocks.append(("p", text))
         return self
 
-    def pre(self, text: str) -> "Section":
+    def pre(self, text: str) -> Section:
         self.blocks.append(("pre", text))
         return self
 
-    def table(self, header: list[str], rows: list[list[Any]]) -> "Section":
+    def table(self, header: list[str], rows: list[list[Any]]) -> Section:
         self.blocks.append(("table", header, rows))
         return self
 
-    def figure(self, fig: Figure) -> "Section":
+    def figure(self, fig: Figure) -> Section:
         self.blocks.append(("figure", fig))
         return self
 
@@ -92,14 +100,13 @@ def _fmt(v: Any) -> str:
 def proof_steps(report: Report) -> list[tuple[str, str]]:
     """The proof, step by step, as ``(explanation, pretty-printed sympy expression)`` pairs."""
     import sympy as sp
-
     from corridornav.analysis import law
     from corridornav.analysis.backend import SYMPY
     from corridornav.analysis.proofs import symbols
 
     S = symbols()
     p, x, phi = S.p, S.x, S.phi
-    pretty = lambda e: sp.pretty(e, use_unicode=True, wrap_line=False)  # noqa: E731
+    pretty = lambda e: sp.pretty(e, use_unicode=True, wrap_line=False)
     V = law.lyapunov(x, phi, p, SYMPY)
     kphi = law.k_phi(phi, p, SYMPY)
     u0 = law.linear_speed(x, sp.Integer(0), p, SYMPY, clip=False)
@@ -328,5 +335,4 @@ def write_report(doc: ReportDocument, *, html_path: str | os.PathLike[str] | Non
     for path, data in rendered:
         path.parent.mkdir(parents=True, exist_ok=True)
         written.append(atomic_write_bytes(path, data))
-    _ = atomic_write_text
     return written

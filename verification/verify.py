@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from corridornav.analysis import (
     Claim,
@@ -24,7 +25,7 @@ from corridornav.analysis import (
 )
 from corridornav.design import RobotProfile
 
-__all__ = ["Report", "verify", "CLAIM_IDS"]
+__all__ = ["CLAIM_IDS", "Report", "verify"]
 
 CLAIM_IDS = (
     "lyapunov_positive_definite",

@@ -2,7 +2,6 @@ import math
 
 import numpy as np
 import pytest
-
 from corridornav.analysis import (
     Limits,
     certify_region,
@@ -20,9 +19,9 @@ from corridornav.analysis import (
     prove_lyapunov_decrease,
     prove_lyapunov_positive_definite,
 )
+from corridornav.analysis.backend import NUMPY
 from corridornav.analysis.bounds import avoidance_sup, wheel_speed_sup
 from corridornav.analysis.law import avoidance_turn_rate, lyapunov
-from corridornav.analysis.backend import NUMPY
 
 PAPER_LIMITS = Limits(omega_max=math.pi / 3, wheel_speed_max=0.5, track_width=0.33,
                       validity_angle=math.radians(17), clearance=0.45, dt=0.1)

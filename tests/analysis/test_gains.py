@@ -1,5 +1,4 @@
 import pytest
-
 from corridornav.analysis import ConfigError, gains_from_dict, gains_to_toml, load_gains
 from corridornav.analysis.gains import builtin_gains
 

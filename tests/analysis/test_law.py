@@ -4,11 +4,10 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from corridornav.analysis import CASADI, NUMPY, SYMPY, commands, law, load_gains, sampled_step
 from corridornav.analysis.backend import ARB
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def test_commands_broadcast_and_shapes(paper):
@@ -77,7 +76,7 @@ def test_sampled_step_matches_fine_integration(paper):
 
     for x0, p0 in [(0.4, 0.0), (-0.2, 0.25), (0.0, -0.3)]:
         u, w = commands(x0, p0, paper)
-        sol = solve_ivp(lambda t, z: [float(u) * math.sin(z[1]), float(w)], (0, 0.5), [x0, p0], rtol=1e-12, atol=1e-14)
+        sol = solve_ivp(lambda t, z, u=u, w=w: [float(u) * math.sin(z[1]), float(w)], (0, 0.5), [x0, p0], rtol=1e-12, atol=1e-14)
         x1, p1 = sampled_step(x0, p0, paper, 0.5)
         assert float(x1) == pytest.approx(sol.y[0, -1], abs=1e-10)
         assert float(p1) == pytest.approx(sol.y[1, -1], abs=1e-12)

@@ -1,9 +1,8 @@
 import control
 import numpy as np
-from scipy.integrate import solve_ivp
-
 from corridornav.analysis import closed_loop_nlsys, closed_loop_rhs
 from corridornav.analysis.backend import NUMPY
+from scipy.integrate import solve_ivp
 
 
 def test_nlsys_matches_own_integration(paper):

@@ -1,10 +1,9 @@
 import math
 
 import pytest
-
 from corridornav.analysis import ConfigError
-from corridornav.design import load_robot, robot_from_dict
 from corridornav.analysis._io import read_toml, resolve_source
+from corridornav.design import load_robot, robot_from_dict
 
 
 def _data():

@@ -3,9 +3,9 @@ import os
 import shutil
 
 import pytest
+from corridornav.verification.report import build_document, render_html, render_markdown, write_report
 
 from corridornav import load_gains, load_robot, verify
-from corridornav.verification.report import build_document, render_html, render_markdown, write_report
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_markdown_and_json_same_content(tmp_path, paper_doc):
     assert [c["id"] for c in data["claims"]] == [c.id for c in rep.claims]
     for c in rep.claims:
         assert c.id in md
-    text, files = render_markdown(doc, "r_figures")
+    _, files = render_markdown(doc, "r_figures")
     for rel in files:
         assert (tmp_path / rel).exists() and rel in md
 
