@@ -8,6 +8,7 @@ bound returned here is a proof over the box, not a sample.
 from __future__ import annotations
 
 import heapq
+import math
 import itertools
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -23,13 +24,15 @@ def ball(lo: float, hi: float) -> flint.arb:
 
 
 def upper(x: Any) -> float:
-    """A float upper bound of a ball (rounded up)."""
-    return float(flint.arb(x).upper())
+    """A float upper bound of a ball (rounded up); ``inf`` for a NaN ball (e.g. a division by a ball containing 0)."""
+    v = float(flint.arb(x).upper())
+    return math.inf if math.isnan(v) else v
 
 
 def lower(x: Any) -> float:
-    """A float lower bound of a ball (rounded down)."""
-    return float(flint.arb(x).lower())
+    """A float lower bound of a ball (rounded down); ``-inf`` for a NaN ball."""
+    v = float(flint.arb(x).lower())
+    return -math.inf if math.isnan(v) else v
 
 
 @dataclass(frozen=True)

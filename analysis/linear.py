@@ -63,13 +63,14 @@ def linearise(gains: Any) -> Linearisation:
     return Linearisation(A=A, K=K, poles=poles, w_n=w_n, zeta=zeta, settling_2pct=ts)
 
 
-def sampled_matrix(gains: Any, dt: float) -> np.ndarray:
+def sampled_matrix(gains: Any, dt: float, lin: Linearisation | None = None) -> np.ndarray:
     """Closed-loop matrix of the linearised loop sampled at ``dt`` with zero-order hold.
 
     The plant ``x' = u_d phi, phi' = omega`` is discretised exactly (matrix exponential) and the
-    feedback ``omega_n = -K z_n`` is held over the period.
+    feedback ``omega_n = -K z_n`` is held over the period. ``lin`` (from :func:`linearise`) saves
+    recomputing the symbolic linearisation.
     """
-    lin = linearise(gains)
+    lin = linearise(gains) if lin is None else lin
     Ap = np.array([[0.0, gains.u_d], [0.0, 0.0]])
     Bp = np.array([[0.0], [1.0]])
     M = np.zeros((3, 3))
@@ -81,7 +82,8 @@ def sampled_matrix(gains: Any, dt: float) -> np.ndarray:
 
 def max_stable_dt(gains: Any, hi: float = 100.0) -> float:
     """Largest ``dt`` for which the linearised sampled loop has spectral radius < 1 (bisection)."""
-    rho = lambda dt: float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(gains, dt)))))  # noqa: E731
+    lin = linearise(gains)  # once: the sympy limits dominate otherwise
+    rho = lambda dt: float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(gains, dt, lin)))))  # noqa: E731
     lo = 1e-6
     if rho(hi) < 1:
         return hi

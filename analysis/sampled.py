@@ -65,6 +65,7 @@ __all__ = [
     "delta_v",
     "certify_below",
     "one_step_counterexample",
+    "axis_rise",
     "check_sampled_data_decrease",
 ]
 
@@ -181,8 +182,10 @@ class Jet:
 
     def sinc(self) -> "Jet":
         t = self.v
-        m = float(abs(t).upper())
-        if m <= 1.0:
+        m = upper(abs(t))
+        if not math.isfinite(m):
+            d1 = d2 = flint.arb("nan")
+        elif m <= 1.0:
             # Alternating series with decreasing terms for |t| <= 1: the first omitted term bounds the rest.
             t2 = t * t
             d1 = -t / 3 + t * t2 / 30 + flint.arb(0, m**5 / 840)
@@ -492,6 +495,10 @@ def certify_below(
             und = {"x_tilde": [x0, x1], "phi": [p0, p1], "upper": ub, "target": target,
                    "reason": "budget exhausted" if n >= max_boxes else "minimum box size reached"}
             return CertResult(False, max(worst, ub), n, proved, skipped, undecided=und, first_order_boxes=first)
+        if not (math.isfinite(cost_x) and math.isfinite(cost_p)):
+            # no usable derivative information (e.g. a division by a ball containing 0): bisect the
+            # relatively wider side
+            cost_x, cost_p = (x1 - x0) / x_max, (p1 - p0) / (2 * phi_max)
         if cost_x >= cost_p and x1 - x0 >= min_width:
             xm = (x0 + x1) / 2
             stack += [(x0, xm, p0, p1), (xm, x1, p0, p1)]
@@ -499,3 +506,247 @@ def certify_below(
             pm = (p0 + p1) / 2
             stack += [(x0, x1, p0, pm), (x0, x1, pm, p1)]
     return CertResult(True, worst, n, proved, skipped, first_order_boxes=first)
+
+
+# ----------------------------------------------------------------------------------------------
+# The claim
+# ----------------------------------------------------------------------------------------------
+
+
+def _grid(gains: Any, c: float, eps: float, x_max: float, phi_max: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Float grid of ``{x >= 0, eps <= V <= c}`` (dense sampling, evidence only)."""
+    xs, ps = np.meshgrid(np.linspace(0.0, x_max, n), np.linspace(-phi_max, phi_max, n))
+    v = law.lyapunov(xs, ps, gains, NUMPY)
+    keep = (v <= c) & (v >= eps)
+    return xs[keep], ps[keep]
+
+
+def one_step_counterexample(gains: Any, dt: float, c: float, eps: float = 0.0, n: int = 161) -> dict[str, Any] | None:
+    """A state of ``{eps <= V <= c}`` where ``V(F(s)) > V(s)``, confirmed in arb, or ``None``.
+
+    The candidate is the argmax of ``dV_1`` on a float grid (the x-axis, where ``V' = 0``, is on
+    it); the returned ``dV_lower`` is a rigorous lower bound (> 0) of ``dV_1`` at that exact state.
+    """
+    x_max = x_extent(gains, c)
+    xs, ps = _grid(gains, c, eps, x_max, math.sqrt(2 * c), n)
+    if xs.size == 0:
+        return None
+    d = delta_v(xs, ps, gains, dt, 1, NUMPY)
+    i = int(np.argmax(d))
+    return _confirm(gains, dt, 1, float(xs[i]), float(ps[i]), c, eps)
+
+
+def axis_rise(gains: Any, dt: float, x_tilde: float, prec: int = 128) -> dict[str, Any]:
+    """``V(F(s)) - V(s)`` at ``s = (x_tilde, 0)`` in arb at ``prec`` bits, with its leading term in ``dt``.
+
+    On the x-axis ``w = -h(x) u`` and the one-period difference expands as
+    ``dt^4 w^2 (w^2/24 + h'(x) u^2/8) + O(dt^5)`` with ``h(x) = k_x(x) x``, ``h'(x) = k2 a2/(a2 + |x|)^2``.
+    """
+    old = flint.ctx.prec
+    flint.ctx.prec = prec
+    try:
+        A = ARB.get()
+        x = flint.arb(x_tilde)
+        val = delta_v(x, flint.arb(0), gains, dt, 1, A)
+        u, w = law.law(x, flint.arb(0), gains, A)
+        hp = gains.k2 * gains.a2 / (gains.a2 + abs(x)) ** 2
+        lead = flint.arb(dt) ** 4 * w * w * (w * w / 24 + hp * u * u / 8)
+        return {"x_tilde": float(x_tilde), "phi": 0.0, "dV_lower": lower(val), "dV_upper": upper(val),
+                "leading_term": float(lead.mid()), "positive": lower(val) > 0}
+    finally:
+        flint.ctx.prec = old
+
+
+def _confirm(gains: Any, dt: float, m: int, x: float, p: float, c: float, eps: float) -> dict[str, Any] | None:
+    A = ARB.get()
+    val = delta_v(flint.arb(x), flint.arb(p), gains, dt, m, A)
+    v = law.lyapunov(flint.arb(x), flint.arb(p), gains, A)
+    if lower(val) > 0 and lower(v) >= eps and upper(v) <= c:
+        return {"kind": "state", "x_tilde": x, "phi": p, "V": float(v.mid()), "m": m, "dV_lower": lower(val),
+                "dV_upper": upper(val)}
+    return None
+
+
+def check_sampled_data_decrease(
+    gains: Any,
+    limits: Limits,
+    *,
+    eps: float | None = None,
+    m_max: int = 4,
+    max_boxes: int = 12000,
+    seed: int = 0,
+) -> Claim:
+    """Claim ``sampled_data_decrease``: V decreases along the sampled loop (zero-order hold at ``limits.dt``).
+
+    Decides, for ``m = 1, 2, ..., m_max``, whether ``V(F^m(s)) < V(s)`` on
+    ``{eps <= V <= c}`` (``c`` of the certified region) by rigorous branch and bound, stopping at the
+    first ``m`` that is proved; smaller ``m`` are refuted with an arb-confirmed counterexample (or
+    reported undecided). Then bounds the one-period rise ``rho >= max (V(F(s)) - V(s))`` on
+    ``{V <= c}`` rigorously. See the module docstring for what this certifies.
+
+    Parameters
+    ----------
+    gains : GainSet
+    limits : Limits
+        ``limits.dt`` is the control period (s); ``0`` means continuous time (nothing to check).
+    eps : float, optional
+        Level of the excluded neighbourhood ``{V < eps}`` of the origin (default ``1e-3 c``).
+    m_max : int
+        Largest number of periods tried.
+    max_boxes : int
+        Branch-and-bound budget per ``m``; an exhausted budget fails that ``m`` (undecided), never passes it.
+    seed : int
+        Seed of the dense-sampling cross-check.
+
+    Returns
+    -------
+    Claim
+        ``holds`` when some ``m <= m_max`` is proved and the rise bound is proved. ``method`` is
+        ``interval-rigorous + numeric`` (numeric: the linearised ``max_stable_dt``).
+
+    Raises
+    ------
+    ValueError
+        If ``eps`` is not in ``(0, c)`` or ``m_max`` is not a positive integer.
+
+    Examples
+    --------
+    >>> from corridornav.analysis import load_gains
+    >>> from corridornav.design import load_robot
+    >>> c = check_sampled_data_decrease(load_gains("paper"), load_robot("pioneer-2dx").limits(1.40))
+    >>> c.holds, c.evidence["m"], c.evidence["one_step_counterexample"]["dV_lower"] > 0
+    (True, 2, True)
+    """
+    t0 = time.perf_counter()
+    if not (isinstance(m_max, int) and not isinstance(m_max, bool) and m_max >= 1):
+        raise ValueError(f"check_sampled_data_decrease.m_max: expected a positive integer, got {m_max!r}")
+    dt = float(limits.dt)
+    statement = ("V (eq. 5) decreases along the sampled closed loop (zero-order hold at the control period) over m "
+                 "periods on the certified region outside a small neighbourhood {V < eps} of the origin")
+    if dt == 0:
+        return Claim(id="sampled_data_decrease", statement=statement, holds=True, margin=None, method="symbolic",
+                     detail="dt = 0: the controller is continuous-time; see lyapunov_decrease.",
+                     seconds=time.perf_counter() - t0)
+    reg = certify_region(gains, limits)
+    c = reg.c
+    eps = 1e-3 * c if eps is None else eps
+    if not (isinstance(eps, (int, float)) and 0 < eps < c):
+        raise ValueError(f"check_sampled_data_decrease.eps: expected a level in (0, c = {c:.6g}), got {eps!r}")
+    eps = float(eps)
+    x_max = x_extent(gains, c) * (1 + 1e-9) + 1e-12
+    phi_max = math.sqrt(2 * c) * (1 + 1e-9) + 1e-12
+    ball_x, ball_phi = x_extent(gains, eps), math.sqrt(2 * eps)
+
+    tried: list[dict[str, Any]] = []
+    m_ok, res_ok = None, None
+    for m in range(1, m_max + 1):
+        f = lambda x, p, xp, m=m: delta_v(x, p, gains, dt, m, xp)  # noqa: E731
+        xs, ps = _grid(gains, c, eps, x_max, phi_max, 121)
+        d = delta_v(xs, ps, gains, dt, m, NUMPY)
+        cex = None
+        if d.size and d.max() > 0:
+            i = int(np.argmax(d))
+            cex = _confirm(gains, dt, m, float(xs[i]), float(ps[i]), c, eps)
+        if cex is not None:
+            tried.append({"m": m, "holds": False, "counterexample": cex, "boxes": 0})
+            continue
+        r = certify_below(f, gains, c, eps, 0.0, x_max, phi_max, max_boxes=max_boxes)
+        tried.append({"m": m, "holds": r.holds, "boxes": r.boxes, "max_upper": r.max_upper,
+                      "counterexample": r.counterexample, "undecided": r.undecided})
+        if r.holds:
+            m_ok, res_ok = m, r
+            break
+    one_step = tried[0].get("counterexample") if tried else None
+    axis = axis_rise(gains, dt, 0.6 * x_extent(gains, c))
+
+    # dense sample (evidence; also seeds the rise target and cross-checks the proofs)
+    rng = np.random.default_rng(seed)
+    xs_r = rng.uniform(-x_max, x_max, 20000)
+    ps_r = rng.uniform(-phi_max, phi_max, 20000)
+    v_r = law.lyapunov(xs_r, ps_r, gains, NUMPY)
+
+    rho = rho_res = None
+    if m_ok is not None:
+        # one-period rise on all of {V <= c}: target from the sample, then proved; a refuted target is
+        # raised above the arb value of its counterexample, an undecided one is quadrupled
+        xs, ps = _grid(gains, c, 0.0, x_max, phi_max, 161)
+        d1 = np.concatenate([delta_v(xs, ps, gains, dt, 1, NUMPY), delta_v(xs_r[v_r <= c], ps_r[v_r <= c], gains, dt, 1, NUMPY)])
+        target = max(2.0 * float(d1.max()), 1e-6 * eps)
+        f1 = lambda x, p, xp: delta_v(x, p, gains, dt, 1, xp)  # noqa: E731
+        for _ in range(6):
+            rho_res = certify_below(f1, gains, c, 0.0, target, x_max, phi_max, max_boxes=max_boxes)
+            if rho_res.holds:
+                rho = target
+                break
+            cx = rho_res.counterexample
+            target = max(4 * target, 2 * cx["value_upper"]) if cx else 4 * target
+
+    # dense-sampling cross-check of the proved bounds (an inconsistency fails the claim)
+    xs, ps = xs_r, ps_r
+    keep = (v_r <= c) & (v_r >= eps)
+    sample_max = {}
+    consistent = True
+    for t in tried:
+        dm = delta_v(xs[keep], ps[keep], gains, dt, t["m"], NUMPY)
+        sample_max[t["m"]] = float(dm.max()) if dm.size else None
+        if t["holds"] and dm.size and dm.max() > t["max_upper"] + 1e-15:
+            consistent = False
+
+    Ad = sampled_matrix(gains, dt)
+    spectral_radius = float(np.max(np.abs(np.linalg.eigvals(Ad))))
+    dt_max = max_stable_dt(gains)
+
+    holds = bool(m_ok is not None and rho is not None and consistent)
+    parts = []
+    if one_step is not None:
+        parts.append(
+            f"One step (m = 1) is FALSE: at x_tilde = {one_step['x_tilde']:.6g} m, phi = {one_step['phi']:.6g} rad "
+            f"(V = {one_step['V']:.4g}) arb gives V(F(s)) - V(s) >= {one_step['dV_lower']:.4g} > 0. On the x-axis, where "
+            f"V' = -k_phi phi^2 vanishes, the hold adds dt^4 w^2 (w^2/24 + h'(x) u^2/8) + O(dt^5): at x_tilde = "
+            f"{axis['x_tilde']:.4g} m, phi = 0 arb gives V(F(s)) - V(s) in [{axis['dV_lower']:.6g}, {axis['dV_upper']:.6g}] "
+            f"(leading term {axis['leading_term']:.6g}).")
+    for t in tried:
+        if t["m"] == 1 and one_step is not None:
+            continue
+        if not t["holds"]:
+            why = (f"counterexample {t['counterexample']}" if t.get("counterexample") else
+                   f"undecided box {t.get('undecided')}")
+            parts.append(f"m = {t['m']} not proved ({why}).")
+    if m_ok is not None:
+        parts.append(
+            f"PROVED for m = {m_ok}, dt = {dt:g} s: V(F^{m_ok}(s)) - V(s) <= {res_ok.max_upper:.3g} < 0 on "
+            f"{{{eps:.3g} <= V <= c = {c:.5g}}} (excluded neighbourhood {{V < {eps:.3g}}} lies in |x_tilde| < {ball_x:.3g} m, "
+            f"|phi| < {ball_phi:.3g} rad), by branch and bound over {res_ok.boxes} boxes of x >= 0 "
+            f"(F(-s) = -F(s), V even).")
+        if rho is not None:
+            parts.append(
+                f"One-period rise V(F(s)) - V(s) <= rho = {rho:.3g} on {{V <= c}} (proved, {rho_res.boxes} boxes). Hence "
+                f"sampled trajectories from {{V <= c - (m-1) rho = {c - (m_ok - 1) * rho:.6g}}} never leave {{V <= c}} "
+                f"(wall clearance and sonar validity kept) and enter, and stay in, {{V <= eps + m rho = "
+                f"{eps + m_ok * rho:.4g}}} in finite time.")
+        else:
+            parts.append(f"The one-period rise bound could not be proved ({rho_res.undecided if rho_res else None}).")
+    else:
+        parts.append(f"No m <= {m_max} proved.")
+    if not consistent:
+        parts.append("INCONSISTENT: dense sampling exceeded a proved bound.")
+    parts.append(f"Linearised sampled loop: spectral radius {spectral_radius:.6f} at dt = {dt:g} s; stable up to dt = "
+                 f"{dt_max:.4g} s.")
+    return Claim(
+        id="sampled_data_decrease",
+        statement=statement,
+        holds=holds,
+        margin=(-res_ok.max_upper if res_ok is not None else None),
+        method="interval-rigorous + numeric",
+        detail=" ".join(parts),
+        assumptions=("true state at each sample, commands held (zero-order hold) over dt, no delay or noise",
+                     f"certified region level c = {c:.6g} (certified_region)"),
+        evidence={"dt": dt, "c": c, "eps": eps, "ball_x_tilde": ball_x, "ball_phi": ball_phi, "m": m_ok,
+                  "m_max": m_max, "tried": tried, "one_step_counterexample": one_step, "axis_one_step": axis, "rho": rho,
+                  "invariant_start_level": (c - (m_ok - 1) * rho) if (m_ok and rho is not None) else None,
+                  "ultimate_level": (eps + m_ok * rho) if (m_ok and rho is not None) else None,
+                  "boxes": sum(t["boxes"] for t in tried) + (rho_res.boxes if rho_res else 0),
+                  "sample_max": sample_max, "spectral_radius": spectral_radius, "max_stable_dt": dt_max},
+        counterexample=None if holds else (one_step or next((t.get("counterexample") for t in tried if t.get("counterexample")), None)),
+        seconds=time.perf_counter() - t0,
+    )

@@ -22,6 +22,7 @@ from corridornav.analysis import (
     prove_lyapunov_decrease,
     prove_lyapunov_positive_definite,
 )
+from corridornav.analysis.sampled import check_sampled_data_decrease
 from corridornav.design import RobotProfile
 
 __all__ = ["Report", "verify", "CLAIM_IDS"]
@@ -139,12 +140,7 @@ def verify(
         ("wheel_speed_bound", lambda: check_wheel_speed_bound(gains, limits)),
         ("certified_region", lambda: check_certified_region(gains, limits, envelope, seed)),
     ]
-    try:
-        from corridornav.analysis.sampled import check_sampled_data_decrease
-    except ImportError:  # pragma: no cover - present once the sampled-data certificate lands
-        check_sampled_data_decrease = None
-    if check_sampled_data_decrease is not None:
-        steps.append(("sampled_data_decrease", lambda: check_sampled_data_decrease(gains, limits)))
+    steps.append(("sampled_data_decrease", lambda: check_sampled_data_decrease(gains, limits, seed=seed)))
     steps.append(("linearisation", lambda: check_linearisation(gains, limits)))
     t0 = time.perf_counter()
     claims = []
