@@ -188,8 +188,8 @@ class Jet:
         elif m <= 1.0:
             # Alternating series with decreasing terms for |t| <= 1: the first omitted term bounds the rest.
             t2 = t * t
-            d1 = -t / 3 + t * t2 / 30 + flint.arb(0, m**5 / 840)
-            d2 = flint.arb(-1) / 3 + t2 / 10 + flint.arb(0, m**4 / 168)
+            d1 = -t / 3 + t * t2 / 30 + flint.arb(0, m**5 / 840 * (1 + 1e-12))
+            d2 = flint.arb(-1) / 3 + t2 / 10 + flint.arb(0, m**4 / 168 * (1 + 1e-12))
         else:
             if lower(t) <= 0 <= upper(t):
                 # sinc'(t) = -int_0^1 s sin(st) ds, sinc''(t) = -int_0^1 s^2 cos(st) ds
@@ -716,7 +716,7 @@ def check_sampled_data_decrease(
         parts.append(
             f"PROVED for m = {m_ok}, dt = {dt:g} s: V(F^{m_ok}(s)) - V(s) <= {res_ok.max_upper:.3g} < 0 on "
             f"{{{eps:.3g} <= V <= c = {c:.5g}}} (excluded neighbourhood {{V < {eps:.3g}}} lies in |x_tilde| < {ball_x:.3g} m, "
-            f"|phi| < {ball_phi:.3g} rad), by branch and bound over {res_ok.boxes} boxes of x >= 0 "
+            f"|phi| < {ball_phi:.3g} rad, radius {math.hypot(ball_x, ball_phi):.3g}), by branch and bound over {res_ok.boxes} boxes of x >= 0 "
             f"(F(-s) = -F(s), V even).")
         if rho is not None:
             parts.append(
@@ -741,7 +741,8 @@ def check_sampled_data_decrease(
         detail=" ".join(parts),
         assumptions=("true state at each sample, commands held (zero-order hold) over dt, no delay or noise",
                      f"certified region level c = {c:.6g} (certified_region)"),
-        evidence={"dt": dt, "c": c, "eps": eps, "ball_x_tilde": ball_x, "ball_phi": ball_phi, "m": m_ok,
+        evidence={"dt": dt, "c": c, "eps": eps, "ball_x_tilde": ball_x, "ball_phi": ball_phi,
+                  "ball_radius": math.hypot(ball_x, ball_phi), "m": m_ok,
                   "m_max": m_max, "tried": tried, "one_step_counterexample": one_step, "axis_one_step": axis, "rho": rho,
                   "invariant_start_level": (c - (m_ok - 1) * rho) if (m_ok and rho is not None) else None,
                   "ultimate_level": (eps + m_ok * rho) if (m_ok and rho is not None) else None,
