@@ -44,8 +44,9 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import flint
 import numpy as np
@@ -59,14 +60,14 @@ from .linear import max_stable_dt, sampled_matrix
 from .region import certify_region, x_extent
 
 __all__ = [
-    "Jet",
     "JET",
     "CertResult",
-    "delta_v",
-    "certify_below",
-    "one_step_counterexample",
+    "Jet",
     "axis_rise",
+    "certify_below",
     "check_sampled_data_decrease",
+    "delta_v",
+    "one_step_counterexample",
 ]
 
 
@@ -94,23 +95,23 @@ class Jet:
     ``h`` is ``None`` for a first-order jet. ``h = (h_xx, h_xp, h_pp)``.
     """
 
-    __slots__ = ("v", "g", "h")
+    __slots__ = ("g", "h", "v")
 
     def __init__(self, v: flint.arb, g: tuple[flint.arb, flint.arb], h: tuple[flint.arb, flint.arb, flint.arb] | None) -> None:
         self.v, self.g, self.h = v, g, h
 
     @staticmethod
-    def variable(value: flint.arb, index: int, order: int) -> "Jet":
+    def variable(value: flint.arb, index: int, order: int) -> Jet:
         g = (_ONE, _ZERO) if index == 0 else (_ZERO, _ONE)
         return Jet(value, g, (_ZERO, _ZERO, _ZERO) if order == 2 else None)
 
     # arithmetic ---------------------------------------------------------------------------
-    def _lift(self, o: Any) -> "Jet":
+    def _lift(self, o: Any) -> Jet:
         if isinstance(o, Jet):
             return o
         return Jet(_a(o), (_ZERO, _ZERO), None if self.h is None else (_ZERO, _ZERO, _ZERO))
 
-    def __add__(self, o: Any) -> "Jet":
+    def __add__(self, o: Any) -> Jet:
         if not isinstance(o, Jet):
             return Jet(self.v + _a(o), self.g, self.h)
         h = None if self.h is None else (self.h[0] + o.h[0], self.h[1] + o.h[1], self.h[2] + o.h[2])
@@ -118,17 +119,17 @@ class Jet:
 
     __radd__ = __add__
 
-    def __neg__(self) -> "Jet":
+    def __neg__(self) -> Jet:
         h = None if self.h is None else (-self.h[0], -self.h[1], -self.h[2])
         return Jet(-self.v, (-self.g[0], -self.g[1]), h)
 
-    def __sub__(self, o: Any) -> "Jet":
+    def __sub__(self, o: Any) -> Jet:
         return self + (-self._lift(o))
 
-    def __rsub__(self, o: Any) -> "Jet":
+    def __rsub__(self, o: Any) -> Jet:
         return (-self) + o
 
-    def __mul__(self, o: Any) -> "Jet":
+    def __mul__(self, o: Any) -> Jet:
         if not isinstance(o, Jet):
             c = _a(o)
             h = None if self.h is None else (self.h[0] * c, self.h[1] * c, self.h[2] * c)
@@ -146,7 +147,7 @@ class Jet:
 
     __rmul__ = __mul__
 
-    def _unary(self, f0: flint.arb, f1: flint.arb, f2: flint.arb | None) -> "Jet":
+    def _unary(self, f0: flint.arb, f1: flint.arb, f2: flint.arb | None) -> Jet:
         g0, g1 = self.g
         g = (f1 * g0, f1 * g1)
         h = None
@@ -154,33 +155,33 @@ class Jet:
             h = (f1 * self.h[0] + f2 * g0 * g0, f1 * self.h[1] + f2 * g0 * g1, f1 * self.h[2] + f2 * g1 * g1)
         return Jet(f0, g, h)
 
-    def reciprocal(self) -> "Jet":
+    def reciprocal(self) -> Jet:
         r = 1 / self.v
         r2 = r * r
         return self._unary(r, -r2, None if self.h is None else 2 * r2 * r)
 
-    def __truediv__(self, o: Any) -> "Jet":
+    def __truediv__(self, o: Any) -> Jet:
         if not isinstance(o, Jet):
             return self * (1 / _a(o))
         return self * o.reciprocal()
 
-    def __rtruediv__(self, o: Any) -> "Jet":
+    def __rtruediv__(self, o: Any) -> Jet:
         return self.reciprocal() * _a(o)
 
     # elementary functions -------------------------------------------------------------------
-    def sin(self) -> "Jet":
+    def sin(self) -> Jet:
         s, c = self.v.sin(), self.v.cos()
         return self._unary(s, c, -s)
 
-    def cos(self) -> "Jet":
+    def cos(self) -> Jet:
         s, c = self.v.sin(), self.v.cos()
         return self._unary(c, -s, -c)
 
-    def log1p(self) -> "Jet":
+    def log1p(self) -> Jet:
         r = 1 / (1 + self.v)
         return self._unary(self.v.log1p(), r, -r * r)
 
-    def sinc(self) -> "Jet":
+    def sinc(self) -> Jet:
         t = self.v
         m = upper(abs(t))
         if not math.isfinite(m):
@@ -200,7 +201,7 @@ class Jet:
                 d2 = -sc - 2 * d1 / t
         return self._unary(t.sinc(), d1, d2 if self.h is not None else None)
 
-    def abs(self, tape: "_Tape | None" = None) -> "Jet":
+    def abs(self, tape: _Tape | None = None) -> Jet:
         d = tape.sign(self) if tape is not None else (1 if lower(self.v) >= 0 else -1 if upper(self.v) <= 0 else 0)
         if d == 1:
             return self
@@ -211,7 +212,7 @@ class Jet:
             raise NonSmooth("abs of an interval straddling 0 in a second-order jet without a tape")
         return self._unary(abs(self.v), flint.arb(0, 1), None)
 
-    def maximum(self, o: Any, tape: "_Tape | None" = None) -> "Jet":
+    def maximum(self, o: Any, tape: _Tape | None = None) -> Jet:
         o = self._lift(o)
         d = tape.larger(self.v, o.v) if tape is not None else (
             0 if lower(self.v) > upper(o.v) else 1 if lower(o.v) > upper(self.v) else -1)
@@ -233,14 +234,14 @@ class _Tape:
     """
 
     def __init__(self, forced: list[int] | None = None, replay: list[int] | None = None,
-                 known: tuple[tuple["Jet", int], ...] = ()) -> None:
+                 known: tuple[tuple[Jet, int], ...] = ()) -> None:
         self.forced = forced or []
         self.replay = replay
         self.decisions: list[int] = []
         self.open = 0  # number of straddling events met
         # sign already chosen for an expression (keyed by the object, kept alive here so ids stay
         # unique): the same expression gets the same sign, so only consistent branches are enumerated.
-        self._signs: dict[int, tuple["Jet", int]] = {id(j): (j, d) for j, d in known}
+        self._signs: dict[int, tuple[Jet, int]] = {id(j): (j, d) for j, d in known}
 
     def _choose(self, definite: int | None) -> int:
         i = len(self.decisions)
@@ -258,7 +259,7 @@ class _Tape:
 
     _first = 1
 
-    def sign(self, j: "Jet") -> int:
+    def sign(self, j: Jet) -> int:
         if self.replay is not None:
             return self._choose(None)
         if id(j) in self._signs:
@@ -640,7 +641,7 @@ def check_sampled_data_decrease(
     tried: list[dict[str, Any]] = []
     m_ok, res_ok = None, None
     for m in range(1, m_max + 1):
-        f = lambda x, p, xp, m=m: delta_v(x, p, gains, dt, m, xp)  # noqa: E731
+        f = lambda x, p, xp, m=m: delta_v(x, p, gains, dt, m, xp)
         xs, ps = _grid(gains, c, eps, x_max, phi_max, 121)
         d = delta_v(xs, ps, gains, dt, m, NUMPY)
         cex = None
@@ -672,7 +673,7 @@ def check_sampled_data_decrease(
         xs, ps = _grid(gains, c, 0.0, x_max, phi_max, 161)
         d1 = np.concatenate([delta_v(xs, ps, gains, dt, 1, NUMPY), delta_v(xs_r[v_r <= c], ps_r[v_r <= c], gains, dt, 1, NUMPY)])
         target = max(2.0 * float(d1.max()), 1e-6 * eps)
-        f1 = lambda x, p, xp: delta_v(x, p, gains, dt, 1, xp)  # noqa: E731
+        f1 = lambda x, p, xp: delta_v(x, p, gains, dt, 1, xp)
         for _ in range(6):
             rho_res = certify_below(f1, gains, c, 0.0, target, x_max, phi_max, max_boxes=max_boxes)
             if rho_res.holds:

@@ -27,7 +27,6 @@ import time
 
 import control
 import numpy as np
-
 from corridornav.analysis import law, load_gains
 from corridornav.analysis.backend import NUMPY
 from corridornav.analysis.region import certify_region
@@ -75,7 +74,7 @@ def main() -> None:
     print(f"dominant claim: {dom}")
 
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "corridornav", "verify", "--robot", "pioneer-2dx", "--gains", "paper"],
+    proc = subprocess.run([sys.executable, "-m", "corridornav", "verify", "--robot", "pioneer-2dx", "--gains", "paper"], check=False,
                           capture_output=True, text=True)
     cli = time.perf_counter() - t0
     print(f"CLI `corridornav verify --robot pioneer-2dx --gains paper` (fresh process, imports included): {cli:.3f} s, "

@@ -6,8 +6,6 @@ import casadi as ca
 import flint
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from corridornav.analysis import Limits, law, load_gains
 from corridornav.analysis.backend import CASADI, NUMPY
 from corridornav.analysis.interval import ball
@@ -23,6 +21,7 @@ from corridornav.analysis.sampled import (
     jet_backend,
     one_step_counterexample,
 )
+from scipy.integrate import solve_ivp
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +45,7 @@ def test_sampled_step_matches_ode_with_held_commands(paper, rng):
     for _ in range(20):
         x, p = rng.uniform(-0.4, 0.4), rng.uniform(-0.25, 0.25)
         u, w = law.law(x, p, paper, NUMPY)
-        sol = solve_ivp(lambda t, s: [u * math.sin(s[1]), w], (0, 0.1), [x, p], rtol=1e-12, atol=1e-14)
+        sol = solve_ivp(lambda t, s, u=u, w=w: [u * math.sin(s[1]), w], (0, 0.1), [x, p], rtol=1e-12, atol=1e-14)
         x1, p1 = law.sampled_step(x, p, paper, 0.1, NUMPY)
         assert x1 == pytest.approx(sol.y[0, -1], abs=1e-12)
         assert p1 == pytest.approx(sol.y[1, -1], abs=1e-12)
@@ -90,7 +89,7 @@ def test_box_jets_enclose_point_derivatives(paper, rng):
 @pytest.mark.parametrize("dt", [0.1, 1.0])
 def test_taylor_upper_bounds_dense_samples(paper, rng, dt):
     """The box bound is >= f at every sample of the box, also across the kinks phi = 0, phi+ = 0, x = 0."""
-    f = lambda x, p, xp: delta_v(x, p, paper, dt, 2, xp)  # noqa: E731
+    f = lambda x, p, xp: delta_v(x, p, paper, dt, 2, xp)
     boxes = [(0.0, 0.01, -0.01, 0.01), (0.2, 0.21, -0.002, 0.001), (0.0, 0.45, -0.26, 0.26)]
     boxes += [(a, a + w, b, b + w) for a, b, w in zip(rng.uniform(0, 0.4, 12), rng.uniform(-0.26, 0.2, 12),
                                                     10.0 ** rng.uniform(-4, -1, 12))]
@@ -117,7 +116,7 @@ def test_paper_claim_proves_two_step_decrease(paper_claim):
     assert c.method == "interval-rigorous + numeric"
     ev = c.evidence
     assert ev["m"] == 2 and c.margin > 0
-    assert f"m = 2, dt = 0.1 s" in c.detail and "One step (m = 1) is FALSE" in c.detail
+    assert "m = 2, dt = 0.1 s" in c.detail and "One step (m = 1) is FALSE" in c.detail
     assert ev["rho"] is not None and ev["invariant_start_level"] == pytest.approx(ev["c"] - ev["rho"])
     assert 0 < ev["ball_x_tilde"] < 0.05 and 0 < ev["ball_phi"] < 0.05
 
@@ -161,7 +160,7 @@ def test_can_say_no_large_dt(paper, limits):
     """At dt = 6 s (beyond the linearised limit 5 s) the two-step decrease fails with a real counterexample."""
     c = check_sampled_data_decrease(paper, _with_dt(limits, 6.0), m_max=2, max_boxes=3000)
     assert not c.holds
-    t2 = [t for t in c.evidence["tried"] if t["m"] == 2][0]
+    t2 = next(t for t in c.evidence["tried"] if t["m"] == 2)
     cx = t2["counterexample"]
     assert cx is not None and cx["dV_lower"] > 0
     assert float(delta_v(cx["x_tilde"], cx["phi"], paper, 6.0, 2, NUMPY)) > 0
@@ -179,7 +178,7 @@ def test_one_step_only_fails_with_counterexample(paper, limits):
 def test_exhausted_budget_fails_not_passes(paper, limits):
     c = check_sampled_data_decrease(paper, limits, m_max=2, max_boxes=5)
     assert not c.holds
-    t2 = [t for t in c.evidence["tried"] if t["m"] == 2][0]
+    t2 = next(t for t in c.evidence["tried"] if t["m"] == 2)
     assert t2["undecided"]["reason"] == "budget exhausted"
     assert "undecided box" in c.detail
 
@@ -203,3 +202,18 @@ def test_smaller_ball_still_proved(paper, limits):
     reg = certify_region(paper, limits)
     c = check_sampled_data_decrease(paper, limits, eps=1e-4 * reg.c)
     assert c.holds and c.evidence["m"] == 2
+
+
+def test_sampling_cross_check_catches_a_wrong_proof(paper, limits, monkeypatch):
+    """If the branch and bound claimed a bound that samples exceed, the claim must fail."""
+    import corridornav.analysis.sampled as sm
+
+    real = sm.certify_below
+
+    def lying(f, gains, c, eps, target, *a, **k):
+        r = real(f, gains, c, eps, target, *a, **k)
+        return sm.CertResult(True, -1.0, r.boxes, r.proved, r.skipped) if target == 0.0 else r
+
+    monkeypatch.setattr(sm, "certify_below", lying)
+    c = sm.check_sampled_data_decrease(paper, limits, m_max=2)
+    assert not c.holds and "INCONSISTENT" in c.detail
