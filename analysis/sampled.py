@@ -575,6 +575,7 @@ def check_sampled_data_decrease(
     eps: float | None = None,
     m_max: int = 4,
     max_boxes: int = 12000,
+    max_total_boxes: int = 40000,
     seed: int = 0,
 ) -> Claim:
     """Claim ``sampled_data_decrease``: V decreases along the sampled loop (zero-order hold at ``limits.dt``).
@@ -596,6 +597,8 @@ def check_sampled_data_decrease(
         Largest number of periods tried.
     max_boxes : int
         Branch-and-bound budget per ``m``; an exhausted budget fails that ``m`` (undecided), never passes it.
+    max_total_boxes : int
+        Budget over all ``m`` and the rise bound together (bounds the time of a failing check, ~0.5 ms a box).
     seed : int
         Seed of the dense-sampling cross-check.
 
@@ -640,6 +643,7 @@ def check_sampled_data_decrease(
 
     tried: list[dict[str, Any]] = []
     m_ok, res_ok = None, None
+    budget = int(max_total_boxes)
     for m in range(1, m_max + 1):
         f = lambda x, p, xp, m=m: delta_v(x, p, gains, dt, m, xp)
         xs, ps = _grid(gains, c, eps, x_max, phi_max, 121)
@@ -651,11 +655,14 @@ def check_sampled_data_decrease(
         if cex is not None:
             tried.append({"m": m, "holds": False, "counterexample": cex, "boxes": 0})
             continue
-        r = certify_below(f, gains, c, eps, 0.0, x_max, phi_max, max_boxes=max_boxes)
+        r = certify_below(f, gains, c, eps, 0.0, x_max, phi_max, max_boxes=max(1, min(max_boxes, budget)))
+        budget -= r.boxes
         tried.append({"m": m, "holds": r.holds, "boxes": r.boxes, "max_upper": r.max_upper,
                       "counterexample": r.counterexample, "undecided": r.undecided})
         if r.holds:
             m_ok, res_ok = m, r
+            break
+        if budget <= 0:
             break
     one_step = tried[0].get("counterexample") if tried else None
     axis = axis_rise(gains, dt, 0.6 * x_extent(gains, c))
@@ -675,12 +682,15 @@ def check_sampled_data_decrease(
         target = max(2.0 * float(d1.max()), 1e-6 * eps)
         f1 = lambda x, p, xp: delta_v(x, p, gains, dt, 1, xp)
         for _ in range(6):
-            rho_res = certify_below(f1, gains, c, 0.0, target, x_max, phi_max, max_boxes=max_boxes)
+            rho_res = certify_below(f1, gains, c, 0.0, target, x_max, phi_max, max_boxes=max(1, min(max_boxes, budget)))
+            budget -= rho_res.boxes
             if rho_res.holds:
                 rho = target
                 break
             cx = rho_res.counterexample
             target = max(4 * target, 2 * cx["value_upper"]) if cx else 4 * target
+            if budget <= 0:
+                break
 
     # dense-sampling cross-check of the proved bounds (an inconsistency fails the claim)
     xs, ps = xs_r, ps_r
@@ -728,7 +738,7 @@ def check_sampled_data_decrease(
         else:
             parts.append(f"The one-period rise bound could not be proved ({rho_res.undecided if rho_res else None}).")
     else:
-        parts.append(f"No m <= {m_max} proved.")
+        parts.append(f"No m <= {m_max} proved" + (f" (total budget of {max_total_boxes} boxes used up)." if budget <= 0 else "."))
     if not consistent:
         parts.append("INCONSISTENT: dense sampling exceeded a proved bound.")
     parts.append(f"Linearised sampled loop: spectral radius {spectral_radius:.6f} at dt = {dt:g} s; stable up to dt = "
