@@ -138,7 +138,7 @@ class Avoidance:
         ``x_tilde`` (the estimate) only breaks the tie of an obstacle dead ahead.
         """
         g = self.gains
-        obst = self.selector.mask(self.ring, ranges)
+        obst = self.selector.mask(self.ring, ranges) & (np.asarray(ranges, dtype=float) <= g.d_max)
         f = np.where(obst, force_magnitude(np.where(obst, ranges, np.inf), g), 0.0)
         f_t = np.max(f * self._cos[None, :], axis=1, initial=0.0)
         f_t = np.clip(f_t, 0.0, g.a)

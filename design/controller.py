@@ -87,9 +87,11 @@ class Controller:
         Smallest standard deviation of a reading (on top of ``noise_rel * range``).
     gate : float or None
         Probability of the chi-square innovation gate on the sonar (None: no gate).
-    gate_reset : int
+    gate_reset : int or None
         After this many consecutive rejected sonar updates, the gate accepts and widens the prior
-        (the robot relocalises after a long odometry-only stretch).
+        (relocalisation). Off by default: a door or a branch gives consistent, persistent and
+        wrong sonar states for seconds, which a count cannot tell from a real jump; the gate opens
+        by itself as the covariance grows during odometry-only stretches.
     max_heading : float, rad
         Sonar pairs implying a larger heading are inconsistent (:func:`sonar_state`).
     lane, sector : float
@@ -126,7 +128,7 @@ class Controller:
         process_floor: tuple[float, float] = (0.0005, 0.001),
         sonar_floor: float = 0.003,
         gate: float | None = 0.9999,
-        gate_reset: int = 20,
+        gate_reset: int | None = None,
         max_heading: float = math.radians(45.0),
         lane: float | None = None,
         sector: float = math.radians(90.0),
@@ -165,7 +167,7 @@ class Controller:
         self.process_floor = (float(process_floor[0]), float(process_floor[1]))
         self.sonar_floor = float(sonar_floor)
         self.gate = gate
-        self.gate_reset = int(gate_reset)
+        self.gate_reset = None if gate_reset is None else int(gate_reset)
         self.max_heading = float(max_heading)
         self.scheme = scheme
         lane = robot.footprint_radius + 0.10 if lane is None else _pos(lane, "lane", "m")
@@ -321,7 +323,7 @@ class Controller:
             any_valid = valid.any(axis=1)
             rejected = any_valid & (dist > thr)
             self._rejects = np.where(rejected, self._rejects + 1, np.where(any_valid, 0, self._rejects))
-            relocalise = rejected & (self._rejects >= self.gate_reset)
+            relocalise = rejected & (self._rejects >= self.gate_reset) if self.gate_reset is not None else np.zeros(n, bool)
             if np.any(relocalise):
                 # accept, with the prior widened so that the innovation is plausible
                 widen = np.zeros((n, 2, 2))

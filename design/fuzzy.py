@@ -104,8 +104,8 @@ class FuzzyCovariance:
 
     product_range: tuple[float, float] = (0.49, 1.0)
     diff_range: tuple[float, float] = (0.0, 0.226 * math.sin(math.radians(17.0)))
-    r1: dict[str, float] = field(default_factory=lambda: {"VS": 1.0, "S": 4.0, "L": 30.0, "VL": 1000.0})
-    r2: dict[str, float] = field(default_factory=lambda: {"VS": 1.0, "S": 2.0, "L": 5.0, "VL": 10.0})
+    r1: dict[str, float] = field(hash=False, default_factory=lambda: {"VS": 1.0, "S": 4.0, "L": 30.0, "VL": 1000.0})
+    r2: dict[str, float] = field(hash=False, default_factory=lambda: {"VS": 1.0, "S": 2.0, "L": 5.0, "VL": 10.0})
     tnorm: str = "min"
 
     def __post_init__(self) -> None:

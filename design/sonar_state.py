@@ -161,7 +161,7 @@ def check_ranges(ranges: object, ring: SonarRing, n: int | None = None, name: st
     bad = r < 0
     if np.any(bad):
         i, j = np.argwhere(bad)[0]
-        raise ValueError(f"{name}: expected ranges >= 0 m (NaN for never read), got {r[i, j]!r} at robot {i}, transducer {j}")
+        raise ValueError(f"{name}: expected ranges >= 0 m (NaN for never read), got {float(r[i, j])!r} at robot {i}, transducer {j}")
     if np.any(np.isinf(r)):
         i, j = np.argwhere(np.isinf(r))[0]
         raise ValueError(f"{name}: expected finite ranges (range_max = {ring.range_max} m for no echo), got inf at robot {i}, transducer {j}")
