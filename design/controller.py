@@ -86,7 +86,8 @@ class Controller:
     sonar_floor : float, m
         Smallest standard deviation of a reading (on top of ``noise_rel * range``).
     gate : float or None
-        Probability of the chi-square innovation gate on the sonar (None: no gate).
+        Probability of the chi-square innovation gate on the sonar (None: no gate). The gate
+        applies once a robot has had its first full sonar fix (before, the prior may be far off).
     gate_reset : int or None
         After this many consecutive rejected sonar updates, the gate accepts and widens the prior
         (relocalisation). Off by default: a door or a branch gives consistent, persistent and
@@ -203,6 +204,7 @@ class Controller:
         self._held_P = np.broadcast_to(P0, (n, 2, 2)).copy()
         self._rejects = np.zeros(n, dtype=int)
         self._interval = np.full((n, self.robot.sonar.n), self._reuse)
+        self._locked = np.zeros(n, dtype=bool)
         self._last_cmd = np.zeros((n, 2))
 
     @property
@@ -321,7 +323,8 @@ class Controller:
             dist = np.where(both, m2, m1)
             thr = np.where(both, self._thresholds[2], self._thresholds[1])
             any_valid = valid.any(axis=1)
-            rejected = any_valid & (dist > thr)
+            # no gate before the first sonar fix: the prior may be far off (a wrong initial guess)
+            rejected = any_valid & (dist > thr) & self._locked
             self._rejects = np.where(rejected, self._rejects + 1, np.where(any_valid, 0, self._rejects))
             relocalise = rejected & (self._rejects >= self.gate_reset) if self.gate_reset is not None else np.zeros(n, bool)
             if np.any(relocalise):
@@ -336,6 +339,7 @@ class Controller:
                 self._rejects = np.where(relocalise, 0, self._rejects)
                 rejected = rejected & ~relocalise
         used = valid & ~rejected[:, None]
+        self._locked |= used.all(axis=1)
         i_s, I_s = observation_information(z, R, mask=used)
         if self.estimator in ("fuzzy", "fixed"):
             self.filter.update([(i_s, I_s)])

@@ -95,7 +95,7 @@ class Run:
 
 
 def run(controller, world: Corridor, n: int, duration: float, rng: np.random.Generator, x0=None, phi0=None,
-        all_fresh: bool = False, fault: tuple[float, float] | None = None, wheel_noise: bool = True, keep_info: bool = False) -> Run:
+        all_fresh: bool = False, initial_state=None, fault: tuple[float, float] | None = None, wheel_noise: bool = True, keep_info: bool = False) -> Run:
     """Closed loop of ``controller`` in ``world`` for ``n`` robots; exact ZOH unicycle."""
     robot = controller.robot
     ring = robot.sonar
@@ -104,7 +104,7 @@ def run(controller, world: Corridor, n: int, duration: float, rng: np.random.Gen
     pose = np.zeros((n, 3))
     pose[:, 1] = 0.0 if x0 is None else x0
     pose[:, 2] = 0.0 if phi0 is None else phi0
-    controller.reset(n, initial_state=np.stack([pose[:, 1], pose[:, 2]], axis=1))
+    controller.reset(n, initial_state=np.stack([pose[:, 1], pose[:, 2]], axis=1) if initial_state is None else initial_state)
     held = np.full((n, ring.n), np.nan)
     per = max(1, int(round(ring.fire_period / dt)))
     slot = np.arange(ring.n) % 8  # Pioneer: one per array each 40 ms -> spread over the fire period
