@@ -1,0 +1,353 @@
+"""Compiled inner loops of the simulator (numba, ``cache=True``): ray casting, distances, the plant.
+
+Everything here works on plain float64 arrays; the public modules (:mod:`.sonar`, :mod:`.plant`)
+validate input and document the meaning. Geometry:
+
+- ``segs``: shape (M, 4), wall segments ``x1, y1, x2, y2`` (polygon edges included);
+- ``circs``: shape (K, 3), circular obstacles ``cx, cy, r``.
+
+The choice of numba over numpy broadcasting was made by measurement (``benchmarks/bench_sim.py``
+prints both): the broadcast ray cast allocates (rays x segments) temporaries and is ~50x slower.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+_EPS = 1e-12
+
+#: Batches at least this large use the multi-threaded kernels (thread start-up costs more below).
+PARALLEL_MIN = 64
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _ray_hit(ox, oy, dx, dy, tmax, segs, circs):
+    """Nearest hit along one ray: (t, nx, ny, kind, index); t = inf when nothing within tmax.
+
+    The normal ``(nx, ny)`` is the unit surface normal facing the ray origin. ``kind`` 0 wall, 1 circle.
+    """
+    best = math.inf
+    bnx = 0.0
+    bny = 0.0
+    kind = -1
+    idx = -1
+    for m in range(segs.shape[0]):
+        x1 = segs[m, 0]
+        y1 = segs[m, 1]
+        ex = segs[m, 2] - x1
+        ey = segs[m, 3] - y1
+        den = dx * ey - dy * ex
+        if abs(den) < _EPS:
+            continue
+        wx = x1 - ox
+        wy = y1 - oy
+        t = (wx * ey - wy * ex) / den
+        if t <= 1e-9 or t >= best or t > tmax:
+            continue
+        s = (wx * dy - wy * dx) / den
+        if s < 0.0 or s > 1.0:
+            continue
+        best = t
+        L = math.sqrt(ex * ex + ey * ey)
+        nx = -ey / L
+        ny = ex / L
+        if nx * dx + ny * dy > 0.0:
+            nx = -nx
+            ny = -ny
+        bnx = nx
+        bny = ny
+        kind = 0
+        idx = m
+    for k in range(circs.shape[0]):
+        cx = circs[k, 0] - ox
+        cy = circs[k, 1] - oy
+        r = circs[k, 2]
+        b = cx * dx + cy * dy
+        c = cx * cx + cy * cy - r * r
+        disc = b * b - c
+        if disc < 0.0:
+            continue
+        sq = math.sqrt(disc)
+        t = b - sq
+        if t <= 1e-9:
+            t = b + sq  # origin inside the circle: exit point
+            if t <= 1e-9:
+                continue
+        if t >= best or t > tmax:
+            continue
+        best = t
+        hx = ox + t * dx - circs[k, 0]
+        hy = oy + t * dy - circs[k, 1]
+        nx = hx / r
+        ny = hy / r
+        if nx * dx + ny * dy > 0.0:
+            nx = -nx
+            ny = -ny
+        bnx = nx
+        bny = ny
+        kind = 1
+        idx = k
+    return best, bnx, bny, kind, idx
+
+
+@njit(cache=True)
+def cast_rays(origins, dirs, tmax, segs, circs):
+    """Nearest hit of each ray. Returns ``t`` (R,) (inf: no hit within tmax) and normals (R, 2)."""
+    R = origins.shape[0]
+    t = np.empty(R)
+    nrm = np.zeros((R, 2))
+    for i in range(R):
+        tt, nx, ny, _, _ = _ray_hit(origins[i, 0], origins[i, 1], dirs[i, 0], dirs[i, 1], tmax, segs, circs)
+        t[i] = tt
+        nrm[i, 0] = nx
+        nrm[i, 1] = ny
+    return t, nrm
+
+
+@njit(cache=True, inline="always")
+def _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out):
+    F = tr_pose.shape[0]
+    nr = offsets.shape[0]
+    for f in range(F):
+        x = poses[i, f, 0]
+        y = poses[i, f, 1]
+        th = poses[i, f, 2]
+        c = math.cos(th)
+        s = math.sin(th)
+        ox = x + c * tr_pose[f, 0] - s * tr_pose[f, 1]
+        oy = y + s * tr_pose[f, 0] + c * tr_pose[f, 1]
+        ax = th + tr_pose[f, 2]
+        axx = math.cos(ax)
+        axy = math.sin(ax)
+        best = math.inf
+        for j in range(nr):
+            a = ax + offsets[j]
+            dx = math.cos(a)
+            dy = math.sin(a)
+            t, nx, ny, kind, _ = _ray_hit(ox, oy, dx, dy, range_max, segs, circs)
+            if kind >= 0 and t < best:
+                # specular limit: the surface normal must lie within validity_angle of the axis
+                if -(nx * axx + ny * axy) >= cos_valid:
+                    best = t
+        if best == math.inf and multipath:
+            t1, nx, ny, kind, _ = _ray_hit(ox, oy, axx, axy, range_max, segs, circs)
+            if kind >= 0:
+                # mirror the axis ray at the surface and look for a surface that sends it back
+                dot = axx * nx + axy * ny
+                rx = axx - 2.0 * dot * nx
+                ry = axy - 2.0 * dot * ny
+                hx = ox + t1 * axx + 1e-6 * rx
+                hy = oy + t1 * axy + 1e-6 * ry
+                t2, mx, my, kind2, _ = _ray_hit(hx, hy, rx, ry, range_max - t1, segs, circs)
+                if kind2 >= 0 and -(mx * rx + my * ry) >= cos_valid:
+                    best = t1 + t2
+        out[i, f] = best
+
+
+@njit(cache=True)
+def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
+    out = np.empty((poses.shape[0], tr_pose.shape[0]))
+    for i in range(poses.shape[0]):
+        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
+    out = np.empty((poses.shape[0], tr_pose.shape[0]))
+    for i in prange(poses.shape[0]):
+        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out)
+    return out
+
+
+def sonar_ranges(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
+    """Echo range of each (robot, transducer) pair.
+
+    Parameters
+    ----------
+    poses : (N, F, 3) robot poses (x, y, theta) at which transducer f fires.
+    tr_pose : (F, 3) transducer poses in the robot frame.
+    offsets : (n_rays,) ray angles relative to the transducer axis (beam cone samples).
+    cos_valid : cosine of the validity angle; an echo needs cos(angle(axis, -normal)) >= cos_valid.
+    multipath : when no ray echoes, follow the axis ray's specular bounce once.
+
+    Returns
+    -------
+    out : (N, F) range; ``inf`` for no echo within range_max.
+    """
+    f = sonar_ranges_parallel if poses.shape[0] >= PARALLEL_MIN else sonar_ranges_serial
+    return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath)
+
+
+@njit(cache=True, inline="always")
+def _point_clearance(px, py, segs, circs):
+    """Distance from a point to the nearest wall segment or circle surface (negative inside a circle)."""
+    best = math.inf
+    for m in range(segs.shape[0]):
+        x1 = segs[m, 0]
+        y1 = segs[m, 1]
+        ex = segs[m, 2] - x1
+        ey = segs[m, 3] - y1
+        wx = px - x1
+        wy = py - y1
+        L2 = ex * ex + ey * ey
+        u = (wx * ex + wy * ey) / L2
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+        qx = wx - u * ex
+        qy = wy - u * ey
+        d = math.sqrt(qx * qx + qy * qy)
+        if d < best:
+            best = d
+    for k in range(circs.shape[0]):
+        d = math.hypot(px - circs[k, 0], py - circs[k, 1]) - circs[k, 2]
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True)
+def _clearances_serial(points, segs, circs):
+    out = np.empty(points.shape[0])
+    for i in range(points.shape[0]):
+        out[i] = _point_clearance(points[i, 0], points[i, 1], segs, circs)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _clearances_parallel(points, segs, circs):
+    out = np.empty(points.shape[0])
+    for i in prange(points.shape[0]):
+        out[i] = _point_clearance(points[i, 0], points[i, 1], segs, circs)
+    return out
+
+
+def clearances(points, segs, circs):
+    """Distance of each point (P, 2) to the nearest surface."""
+    f = _clearances_parallel if points.shape[0] >= PARALLEL_MIN else _clearances_serial
+    return f(points, segs, circs)
+
+
+@njit(cache=True, inline="always")
+def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit):
+    F = fire_sub.shape[0]
+    h = params[0]
+    acc = params[1]
+    alp = params[2]
+    vmax = params[3]
+    hb = params[4]
+    tb = params[5]
+    rad = params[6]
+    guard = params[7]
+    x = state[i, 0]
+    y = state[i, 1]
+    th = state[i, 2]
+    ua = state[i, 3]
+    wa = state[i, 4]
+    el = 0.0
+    er = 0.0
+    hit[i] = False
+    # Conservative advancement: a robot farther than its possible travel in this period from
+    # every surface cannot collide, so its sub-steps skip the distance computation.
+    d0 = _point_clearance(x, y, segs, circs)
+    clear_min[i] = d0
+    check = d0 - rad <= guard
+    for j in range(n_sub):
+        for f in range(F):
+            if fire_sub[f] == j:
+                pose_fire[i, f, 0] = x
+                pose_fire[i, f, 1] = y
+                pose_fire[i, f, 2] = th
+        if not active[i]:
+            continue
+        du = cmd[i, 0] - ua
+        if du > acc * h:
+            du = acc * h
+        elif du < -acc * h:
+            du = -acc * h
+        ua += du
+        dw = cmd[i, 1] - wa
+        if dw > alp * h:
+            dw = alp * h
+        elif dw < -alp * h:
+            dw = -alp * h
+        wa += dw
+        vl = ua - wa * hb
+        vr = ua + wa * hb
+        pk = max(abs(vl), abs(vr))
+        if pk > vmax:
+            vl *= vmax / pk
+            vr *= vmax / pk
+        el += vl * h
+        er += vr * h
+        gl = vl * gains_w[i, 0]
+        gr = vr * gains_w[i, 1]
+        u = 0.5 * (gl + gr)
+        w = (gr - gl) / tb
+        dth = w * h
+        half = 0.5 * dth
+        if abs(half) < 1e-9:
+            sc = 1.0
+        else:
+            sc = math.sin(half) / half
+        nx = x + u * h * math.cos(th + half) * sc
+        ny = y + u * h * math.sin(th + half) * sc
+        nth = th + dth
+        if check:
+            d = _point_clearance(nx, ny, segs, circs)
+            if d < clear_min[i]:
+                clear_min[i] = d
+            if d < rad:
+                hit[i] = True
+                active[i] = False
+                ua = 0.0
+                wa = 0.0
+                continue
+        x = nx
+        y = ny
+        th = nth
+    state[i, 0] = x
+    state[i, 1] = y
+    state[i, 2] = th
+    state[i, 3] = ua
+    state[i, 4] = wa
+    enc[i, 0] = el
+    enc[i, 1] = er
+
+
+@njit(cache=True)
+def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit):
+    for i in range(state.shape[0]):
+        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit)
+
+
+@njit(cache=True, parallel=True)
+def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit):
+    for i in prange(state.shape[0]):
+        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit)
+
+
+def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit):
+    """Integrate ``N`` robots over one control period in ``n_sub`` sub-steps.
+
+    Parameters (all modified in place unless stated)
+    -----------------------------------------------
+    state : (N, 5) ``x, y, theta, u_act, w_act``: pose and the firmware's current speed set-points.
+    cmd : (N, 2) commanded ``(u, omega)`` (held over the period, zero-order hold).
+    active : (N,) bool; inactive robots do not move. Cleared on collision.
+    gains_w : (N, 2) true ground travel per unit of nominal wheel travel, left/right
+        (wheel-radius error, per-period noise and slip folded in).
+    params : (8,) ``h, accel_max, alpha_max, v_wheel_max, half_track, true_track, radius, guard``.
+    fire_sub : (F,) sub-step index at which each transducer event fires (pose recorded before the sub-step).
+    pose_fire : (N, F, 3) out: poses at the firing sub-steps.
+    enc : (N, 2) out: wheel rotation over the period times the nominal radius (what ideal encoders count), m.
+    clear_min : (N,) out: the smallest footprint-centre clearance seen in the period (inf when not checked).
+    hit : (N,) out: True where the robot collided in this period (it stops at its last free pose).
+    """
+    f = _plant_parallel if state.shape[0] >= PARALLEL_MIN else _plant_serial
+    f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit)

@@ -1,0 +1,258 @@
+"""What a run produces: :class:`SimResult` (one robot) and :class:`BatchResult` (N robots), saved as npz + JSON."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from corridornav.analysis._io import ConfigError, atomic_write_bytes, atomic_write_text
+
+__all__ = ["SimResult", "BatchResult", "SETTLE_BAND", "compute_metrics"]
+
+#: Settling band ``(|x_tilde| m, |phi| rad)`` of the ``settle_time`` metric.
+SETTLE_BAND = (0.05, math.radians(5.0))
+
+_ARRAYS = ("t", "pose", "state", "estimate", "u", "omega", "saturated", "odometry", "ranges", "fresh", "clearance")
+
+
+def _paths(path: str | Path) -> tuple[Path, Path]:
+    p = Path(path)
+    stem = p.with_suffix("") if p.suffix in (".npz", ".json") else p
+    return stem.with_suffix(".npz"), stem.with_suffix(".json")
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _clean(v: Any) -> Any:
+    """JSON has no inf/NaN: write them as None."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    return v
+
+
+def compute_metrics(t: np.ndarray, pose: np.ndarray, state: np.ndarray, u: np.ndarray, omega: np.ndarray,
+                    clearance: np.ndarray, track_width: float, collided: bool, goal_time: float | None,
+                    ranges: np.ndarray, fresh: np.ndarray, range_max: float) -> dict[str, Any]:
+    """Summary metrics of one run (see :class:`SimResult`)."""
+    x, ph = state[:, 0], state[:, 1]
+    inside = (np.abs(x) <= SETTLE_BAND[0]) & (np.abs(ph) <= SETTLE_BAND[1])
+    settle = None
+    if inside.size and inside[-1]:
+        out = np.flatnonzero(~inside)
+        settle = float(t[out[-1] + 1]) if out.size else float(t[0])
+    wheel = np.abs(u) + np.abs(omega) * track_width / 2
+    nf = int(fresh.sum())
+    return {
+        "collision": bool(collided),
+        "min_clearance": float(np.min(clearance)) if clearance.size else math.inf,
+        "max_abs_omega": float(np.max(np.abs(omega))) if omega.size else 0.0,
+        "max_wheel_speed": float(np.max(wheel)) if wheel.size else 0.0,
+        "rms_lateral_error": float(np.sqrt(np.mean(x * x))) if x.size else 0.0,
+        "max_abs_lateral_error": float(np.max(np.abs(x))) if x.size else 0.0,
+        "max_abs_heading_error": float(np.max(np.abs(ph))) if ph.size else 0.0,
+        "distance": float(np.sum(np.hypot(*np.diff(pose[:, :2], axis=0).T))) if len(pose) > 1 else 0.0,
+        "settle_time": settle,
+        "goal_reached": goal_time is not None,
+        "time_to_goal": goal_time,
+        "duration": float(t[-1]) if t.size else 0.0,
+        "no_echo_fraction": float((fresh & (ranges >= range_max)).sum() / nf) if nf else 0.0,
+    }
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One robot's run. Row ``k`` is the control period starting at ``t[k]``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,), s
+    pose : ndarray, shape (T, 3)
+        True pose ``x, y (m), theta (rad)`` at ``t``.
+    state : ndarray, shape (T, 2)
+        True ``(x_tilde, phi)`` against the scenario's reference at ``t``.
+    estimate : ndarray, shape (T, 2)
+        The controller's estimate (its ``Command.info["state_estimate"]``; NaN if it gives none).
+    u, omega : ndarray, shape (T,), m/s and rad/s
+        Commands issued at ``t`` and held over the period (zero in the last row and once stopped).
+    saturated : ndarray, shape (T,), bool
+        Whether the controller's limits changed the command.
+    odometry : ndarray, shape (T, 2), m/s
+        Left/right wheel rim speeds the encoders reported over the period before ``t``.
+    ranges : ndarray, shape (T, n_sonar), m
+        Held sonar readings the controller saw at ``t`` (NaN: never read yet).
+    fresh : ndarray, shape (T, n_sonar), bool
+        Readings refreshed in the period before ``t``.
+    clearance : ndarray, shape (T,), m
+        Smallest footprint clearance (distance to the nearest surface minus the footprint radius)
+        in the period starting at ``t``: exact at every plant sub-step when the robot is within
+        one period's travel of a surface, else sampled at ``t``.
+    status : str
+        Why the run ended: ``"goal"``, ``"duration"``, ``"collision"`` or ``"diverged"``.
+    events : list of dict
+        ``{"t", "kind", "detail", ...}``: collisions, divergence, goal, sonar-invalid intervals.
+    metrics : dict
+        ``collision, min_clearance, max_abs_omega, max_wheel_speed, rms_lateral_error, distance,
+        settle_time`` (band :data:`SETTLE_BAND`), ``goal_reached, time_to_goal, ...``.
+    meta : dict
+        What produced it: robot, gains, scenario, seed, options, controller, versions.
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    state: np.ndarray
+    estimate: np.ndarray
+    u: np.ndarray
+    omega: np.ndarray
+    saturated: np.ndarray
+    odometry: np.ndarray
+    ranges: np.ndarray
+    fresh: np.ndarray
+    clearance: np.ndarray
+    status: str
+    events: list[dict[str, Any]] = field(default_factory=list)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def collided(self) -> bool:
+        return self.status == "collision"
+
+    def summary(self) -> str:
+        """A few human-readable lines."""
+        m = self.metrics
+        lines = [f"run {self.meta.get('scenario', {}).get('name', '?')}: {self.status} at t = {self.t[-1]:.1f} s"]
+        lines.append(f"  distance {m['distance']:.2f} m, RMS x_tilde {m['rms_lateral_error']:.3f} m, "
+                     f"min clearance {m['min_clearance']:.3f} m, max |omega| {m['max_abs_omega']:.3f} rad/s, "
+                     f"max wheel speed {m['max_wheel_speed']:.3f} m/s")
+        st = m.get("settle_time")
+        lines.append(f"  settle time {'-' if st is None else f'{st:.1f} s'}, goal "
+                     f"{'reached at %.1f s' % m['time_to_goal'] if m['goal_reached'] else 'not reached'}, "
+                     f"no-echo readings {100 * m['no_echo_fraction']:.0f} %")
+        for e in self.events:
+            if e["kind"] in ("collision", "diverged"):
+                lines.append(f"  {e['kind']} at t = {e['t']:.2f} s: {e['detail']}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: status, metrics, events, meta (no arrays)."""
+        return _clean({"status": self.status, "metrics": self.metrics, "events": self.events, "meta": self.meta})
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write ``<stem>.npz`` (arrays) and ``<stem>.json`` (status, metrics, events, meta) atomically."""
+        npz, js = _paths(path)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **{k: getattr(self, k) for k in _ARRAYS})
+        atomic_write_bytes(npz, buf.getvalue())
+        atomic_write_text(js, json.dumps(self.to_dict(), indent=1, default=_json_default) + "\n")
+        return npz, js
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SimResult":
+        """Read a run written by :meth:`save`."""
+        npz, js = _paths(path)
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in _ARRAYS}
+            info = json.loads(js.read_text(encoding="utf-8"))
+        except (OSError, KeyError, ValueError) as exc:
+            raise ConfigError(f"SimResult.load: cannot read {npz} / {js}: {exc}") from exc
+        return cls(**arrays, status=info["status"], events=info["events"], metrics=info["metrics"], meta=info["meta"])
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """``N`` runs on a common time grid; robot ``i`` is valid for its first ``length[i]`` rows.
+
+    Attributes are those of :class:`SimResult` with a leading axis of size N (``t`` is shared),
+    plus ``length`` (N,), ``status``, ``events``, ``metrics`` as lists of N. ``result[i]`` gives the
+    :class:`SimResult` of robot ``i`` (identical to a single run with the same seed).
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    state: np.ndarray
+    estimate: np.ndarray
+    u: np.ndarray
+    omega: np.ndarray
+    saturated: np.ndarray
+    odometry: np.ndarray
+    ranges: np.ndarray
+    fresh: np.ndarray
+    clearance: np.ndarray
+    length: np.ndarray
+    status: list[str]
+    events: list[list[dict[str, Any]]]
+    metrics: list[dict[str, Any]]
+    meta: dict[str, Any]
+    robot_meta: list[dict[str, Any]] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.length)
+
+    def __getitem__(self, i: int) -> SimResult:
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"BatchResult: robot index {i} out of range for {n} robots")
+        i %= n
+        L = int(self.length[i])
+        arrays = {k: getattr(self, k)[i, :L] for k in _ARRAYS if k != "t"}
+        meta = dict(self.meta)
+        if self.robot_meta:
+            meta.update(self.robot_meta[i])
+        return SimResult(t=self.t[:L], **arrays, status=self.status[i], events=self.events[i], metrics=self.metrics[i],
+                         meta=meta)
+
+    def metric(self, name: str) -> np.ndarray:
+        """One metric for every robot, shape (N,) (None becomes NaN)."""
+        return np.array([np.nan if m[name] is None else float(m[name]) for m in self.metrics])
+
+    def summary(self) -> str:
+        n = len(self)
+        col = sum(s == "collision" for s in self.status)
+        goal = sum(s == "goal" for s in self.status)
+        div = sum(s == "diverged" for s in self.status)
+        rms = self.metric("rms_lateral_error")
+        mc = self.metric("min_clearance")
+        return (f"batch of {n}: {goal} reached the goal, {col} collided, {div} diverged; RMS x_tilde median "
+                f"{np.median(rms):.3f} m (max {np.max(rms):.3f}), min clearance {np.min(mc):.3f} m")
+
+    def to_dict(self) -> dict[str, Any]:
+        return _clean({"status": self.status, "metrics": self.metrics, "events": self.events, "meta": self.meta,
+                       "robot_meta": self.robot_meta})
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write ``<stem>.npz`` and ``<stem>.json`` atomically."""
+        npz, js = _paths(path)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, length=self.length, **{k: getattr(self, k) for k in _ARRAYS})
+        atomic_write_bytes(npz, buf.getvalue())
+        atomic_write_text(js, json.dumps(self.to_dict(), indent=1, default=_json_default) + "\n")
+        return npz, js
+
+    @classmethod
+    def load(cls, path: str | Path) -> "BatchResult":
+        npz, js = _paths(path)
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in _ARRAYS + ("length",)}
+            info = json.loads(js.read_text(encoding="utf-8"))
+        except (OSError, KeyError, ValueError) as exc:
+            raise ConfigError(f"BatchResult.load: cannot read {npz} / {js}: {exc}") from exc
+        return cls(**arrays, status=info["status"], events=info["events"], metrics=info["metrics"], meta=info["meta"],
+                   robot_meta=info.get("robot_meta", []))
