@@ -128,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("kind", choices=("gains", "robot"))
     s.add_argument("name")
     s.set_defaults(func=_cmd_show)
+    from ._cli_sim import register as _register_sim; _register_sim(sub)
     return p
 
 

@@ -2,7 +2,7 @@
 
 No sensors, no plant limits: ``x_tilde' = u sin(phi)``, ``phi' = omega`` with the law's ``(u, omega)``
 (:func:`corridornav.analysis.law.closed_loop_rhs`, the same expression the proofs use), integrated by
-classical fourth-order Runge-Kutta vectorised over the batch. With the default step of 0.1 s the
+classical fourth-order Runge-Kutta vectorised over the batch. With the default step of 0.25 s the
 error against a tight reference (``scipy.integrate.solve_ivp``, rtol 1e-10) is ~1e-7 m on the paper's
 gains, far below python-control's default ``input_output_response`` (~1e-2); ``benchmarks/bench_sim.py``
 prints both.
@@ -44,7 +44,7 @@ class IdealResult:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
-def simulate_ideal(gains: Any, x0: np.ndarray, t: np.ndarray | float, *, max_step: float = 0.1,
+def simulate_ideal(gains: Any, x0: np.ndarray, t: np.ndarray | float, *, max_step: float = 0.25,
                    omega_p: float = 0.0, clip: bool = True) -> IdealResult:
     """Integrate eq. (4) from ``N`` initial conditions at once.
 

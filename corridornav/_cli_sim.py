@@ -1,0 +1,103 @@
+"""``corridornav simulate`` and ``corridornav scenarios`` (the simulator's subcommands)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from typing import Any
+
+__all__ = ["register"]
+
+CONTROLLERS = ("true", "estimated")
+
+
+def _controller_factory(kind: str) -> Any:
+    """None for the true-state controller, else a factory building the estimated-state Controller."""
+    if kind == "true":
+        return None
+    if importlib.util.find_spec("corridornav.design.controller") is None:
+        raise ValueError("--controller: expected 'true' (the estimated-state controller, corridornav.design.controller, "
+                         "is not available in this installation), got 'estimated'")
+    from corridornav.design import controller as mod
+
+    def factory(gains: Any, robot: Any, scenario: Any) -> Any:
+        return mod.Controller(gains, robot, mode=scenario.mode, d_wall=scenario.d_wall)
+
+    factory.__name__ = "Controller"
+    return factory
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from corridornav.analysis import load_gains
+    from corridornav.analysis._io import atomic_write_text
+    from corridornav.design import load_robot
+    from corridornav.sim import SimOptions, load_scenario, simulate
+
+    from .cli import EXIT_FAIL, EXIT_OK
+
+    scenario = load_scenario(args.scenario)
+    robot = load_robot(args.robot)
+    gains = load_gains(args.gains)
+    factory = _controller_factory(args.controller)
+    options = SimOptions.ideal_sensors() if args.ideal_sensors else SimOptions()
+    res = simulate(scenario, robot, gains, seed=args.seed, controller=factory, options=options, duration=args.duration)
+    print(f"corridornav simulate: scenario {scenario.name!r}, robot {robot.name!r}, gains {gains.name!r}, seed {args.seed}, "
+          f"{'ideal' if args.ideal_sensors else 'realistic'} sensors, controller {res.meta['controller']}")
+    print(res.summary())
+    if args.plot:
+        from corridornav.sim import plot_run
+
+        plot_run(res, args.plot, scenario=scenario)
+        print(f"wrote {args.plot}")
+    if args.gif:
+        from corridornav.sim import animate_run
+
+        animate_run(res, args.gif, scenario=scenario)
+        print(f"wrote {args.gif}")
+    if args.json:
+        atomic_write_text(args.json, json.dumps(res.to_dict(), indent=1) + "\n")
+        print(f"wrote {args.json}")
+    if args.save:
+        npz, js = res.save(args.save)
+        print(f"wrote {npz} and {js}")
+    return EXIT_OK if res.status in ("goal", "duration") else EXIT_FAIL
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from corridornav.sim import builtin_scenarios, load_scenario
+
+    from .cli import EXIT_OK
+
+    names = builtin_scenarios()
+    w = max(len(n) for n in names)
+    for n in names:
+        s = load_scenario(n)
+        sys.stdout.write(f"{n:<{w}}  {s.mode:<10}  {s.duration:5.0f} s  {s.description}\n")
+    return EXIT_OK
+
+
+def register(sub: Any) -> None:
+    """Add ``simulate`` and ``scenarios`` to the ``corridornav`` subparsers."""
+    from .cli import _positive
+
+    s = sub.add_parser("simulate", help="run one closed-loop simulation (exit 0: no collision, 1: collision, 2: bad input)")
+    s.add_argument("--scenario", default="paper-corridor", help="built-in scenario name or TOML path (default: paper-corridor)")
+    s.add_argument("--robot", default="pioneer-2dx", help="built-in robot name or TOML path (default: pioneer-2dx)")
+    s.add_argument("--gains", default="paper", help="built-in gain set name or TOML path (default: paper)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the sensor and odometry noise (default 0)")
+    s.add_argument("--ideal-sensors", action="store_true", help="perfect sonar (no noise, specular limit, firing delay, "
+                   "dropouts) and perfect odometry")
+    s.add_argument("--controller", choices=CONTROLLERS, default="true",
+                   help="'true': the law fed the true state; 'estimated': the sonar/odometry estimator with obstacle "
+                   "avoidance (corridornav.design.controller)")
+    s.add_argument("--duration", type=_positive("--duration"), default=None, help="override the scenario's duration (s)")
+    s.add_argument("--plot", metavar="PNG", help="write the paper-style figure (map, path, sonar points, error states)")
+    s.add_argument("--gif", metavar="GIF", help="write an animated GIF of the run")
+    s.add_argument("--json", metavar="PATH", help="write status, metrics, events and provenance as JSON")
+    s.add_argument("--save", metavar="STEM", help="write the full run as STEM.npz + STEM.json")
+    s.set_defaults(func=_cmd_simulate)
+
+    c = sub.add_parser("scenarios", help="list the built-in simulation scenarios")
+    c.set_defaults(func=_cmd_scenarios)
