@@ -25,8 +25,8 @@ Choices (the paper leaves them open; documented in ``docs/controller.md``)
   ``x_a(k)`` and ``f_t/K``, so ``0 <= x_a <= a/K`` at every sample from rest, the bound the claim
   ``omega_bound_with_avoidance`` (``psi_max = a/K``) relies on.
 - **The sign of f_r.** ``sign(0) = 0`` would not steer round an obstacle dead ahead; the side is
-  latched when an avoidance episode starts (toward the centre line: ``-sign(x_tilde)``, left if
-  ``x_tilde = 0``) and switched only when ``|f_r| > flip * a`` points the other way, so sonar
+  latched when an avoidance episode starts (``sign(f_r)``, or on a tie toward the centre line,
+  ``-sign(x_tilde)``, left if ``x_tilde = 0``; away from the wall when following one) and switched only when ``|f_r| > flip * a`` points the other way, so sonar
   noise cannot make the robot chatter between the two sides.
 """
 
@@ -132,10 +132,11 @@ class Avoidance:
         self.x_a = np.zeros(n)
         self.side = np.zeros(n)
 
-    def step(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+    def step(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float, prefer: float | None = None) -> dict[str, np.ndarray]:
         """One period: readings in, ``psi`` and ``omega_p`` out (plus ``x_a``, ``f_t``, ``f_r``, ``obstacle``).
 
-        ``x_tilde`` (the estimate) only breaks the tie of an obstacle dead ahead.
+        ``x_tilde`` (the estimate) only breaks the tie of an obstacle dead ahead (toward the
+        centre line); ``prefer`` (+1 left, -1 right) overrides it, e.g. away from a followed wall.
         """
         g = self.gains
         obst = self.selector.mask(self.ring, ranges) & (np.asarray(ranges, dtype=float) <= g.d_max)
@@ -144,7 +145,7 @@ class Avoidance:
         f_t = np.clip(f_t, 0.0, g.a)
         f_r = -(f * self._sin[None, :]).sum(axis=1)
         starting = (self.side == 0) | (self.x_a <= 1e-12 * max(g.a, 1e-300))
-        default = np.where(x_tilde > 0, -1.0, 1.0)
+        default = np.where(x_tilde > 0, -1.0, 1.0) if prefer is None else np.full(len(f_t), float(prefer))
         side_new = np.where(np.abs(f_r) > 0, np.sign(f_r), default)
         strong_flip = (np.abs(f_r) > self.flip * g.a) & (np.sign(f_r) != self.side)
         active = f_t > 0

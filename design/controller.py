@@ -89,10 +89,11 @@ class Controller:
         Probability of the chi-square innovation gate on the sonar (None: no gate). The gate
         applies once a robot has had its first full sonar fix (before, the prior may be far off).
     gate_reset : int or None
-        After this many consecutive rejected sonar updates, the gate accepts and widens the prior
-        (relocalisation). Off by default: a door or a branch gives consistent, persistent and
-        wrong sonar states for seconds, which a count cannot tell from a real jump; the gate opens
-        by itself as the covariance grows during odometry-only stretches.
+        Heading relocalisation: after this many consecutive sonar updates whose heading the gate
+        rejected, accept them with the prior widened (None: never). The gate is applied per
+        component; only the heading relocalises, because doors and branches make ``x_tilde``
+        wrong for seconds while leaving the walls' direction (hence ``phi``) right, whereas a
+        persistent heading disagreement means the followed wall changed (a corner).
     max_heading : float, rad
         Sonar pairs implying a larger heading are inconsistent (:func:`sonar_state`).
     lane, sector : float
@@ -100,6 +101,9 @@ class Controller:
         to the footprint radius + 0.10 m.
     scheme : {"exact", "paper"}
         Integration of eq. (20).
+    record : bool
+        Keep every period's ``Command.info`` (plus ``t``) in :attr:`history` (for plots such as
+        the paper's Figs. 9 and 11; memory grows with N and the run's length).
 
     Examples
     --------
@@ -129,11 +133,12 @@ class Controller:
         process_floor: tuple[float, float] = (0.0005, 0.001),
         sonar_floor: float = 0.003,
         gate: float | None = 0.9999,
-        gate_reset: int | None = None,
+        gate_reset: int | None = 10,
         max_heading: float = math.radians(45.0),
         lane: float | None = None,
         sector: float = math.radians(90.0),
         scheme: str = "exact",
+        record: bool = False,
     ) -> None:
         if not isinstance(gains, GainSet):
             raise TypeError(f"Controller.gains: expected a GainSet, got {type(gains).__name__}")
@@ -181,6 +186,8 @@ class Controller:
         self._reuse = float(max(1.0, math.ceil(ratio - 1e-9)))
         self.filter = DecentralizedInformationFilter(2)
         self.n = 0
+        self.record = bool(record)
+        self.history: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------------ state
     def reset(self, n: int, initial_state: np.ndarray | None = None) -> None:
@@ -205,6 +212,7 @@ class Controller:
         self._rejects = np.zeros(n, dtype=int)
         self._interval = np.full((n, self.robot.sonar.n), self._reuse)
         self._locked = np.zeros(n, dtype=bool)
+        self.history = []
         self._last_cmd = np.zeros((n, 2))
 
     @property
@@ -312,33 +320,28 @@ class Controller:
         R[:, 0, 0] += 1e-12
         R[:, 1, 1] += 1e-12
         z = s.z
-        rejected = np.zeros(n, dtype=bool)
+        rejected = np.zeros((n, 2), dtype=bool)
         if self._thresholds is not None and self.estimator in ("fuzzy", "fixed"):
+            # per-component chi-square(1) gate: a door spoils x_tilde but not phi
             nu = np.where(valid, z - x_odo, 0.0)
-            S = P_pred + R
-            both = valid[:, 0] & valid[:, 1]
-            det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] ** 2
-            m2 = (S[:, 1, 1] * nu[:, 0] ** 2 - 2 * S[:, 0, 1] * nu[:, 0] * nu[:, 1] + S[:, 0, 0] * nu[:, 1] ** 2) / det
-            m1 = nu[:, 0] ** 2 / S[:, 0, 0] + nu[:, 1] ** 2 / S[:, 1, 1]  # one of the two is zero
-            dist = np.where(both, m2, m1)
-            thr = np.where(both, self._thresholds[2], self._thresholds[1])
-            any_valid = valid.any(axis=1)
+            S_diag = np.stack([P_pred[:, 0, 0] + R[:, 0, 0], P_pred[:, 1, 1] + R[:, 1, 1]], axis=1)
             # no gate before the first sonar fix: the prior may be far off (a wrong initial guess)
-            rejected = any_valid & (dist > thr) & self._locked
-            self._rejects = np.where(rejected, self._rejects + 1, np.where(any_valid, 0, self._rejects))
-            relocalise = rejected & (self._rejects >= self.gate_reset) if self.gate_reset is not None else np.zeros(n, bool)
-            if np.any(relocalise):
-                # accept, with the prior widened so that the innovation is plausible
-                widen = np.zeros((n, 2, 2))
-                widen[:, 0, 0] = np.where(relocalise & valid[:, 0], nu[:, 0] ** 2, 0.0)
-                widen[:, 1, 1] = np.where(relocalise & valid[:, 1], nu[:, 1] ** 2, 0.0)
-                P_new = P_pred + widen
-                Yn = np.linalg.inv(P_new)
-                self.filter.Y_pred = np.where(relocalise[:, None, None], Yn, self.filter.Y_pred)
-                self.filter.y_pred = np.where(relocalise[:, None], np.einsum("nij,nj->ni", Yn, x_odo), self.filter.y_pred)
-                self._rejects = np.where(relocalise, 0, self._rejects)
-                rejected = rejected & ~relocalise
-        used = valid & ~rejected[:, None]
+            rejected = valid & (nu**2 / S_diag > self._thresholds[1]) & self._locked[:, None]
+            if self.gate_reset is not None:
+                # heading relocalisation: walls do not change direction at doors or branches; a
+                # sonar heading that keeps disagreeing means a new wall (a corner)
+                self._rejects = np.where(rejected[:, 1], self._rejects + 1, np.where(valid[:, 1], 0, self._rejects))
+                relocalise = rejected[:, 1] & (self._rejects >= self.gate_reset)
+                if np.any(relocalise):
+                    widen = np.zeros((n, 2, 2))
+                    widen[:, 0, 0] = np.where(relocalise & valid[:, 0], nu[:, 0] ** 2, 0.0)
+                    widen[:, 1, 1] = np.where(relocalise, nu[:, 1] ** 2, 0.0)
+                    Yn = np.linalg.inv(P_pred + widen)
+                    self.filter.Y_pred = np.where(relocalise[:, None, None], Yn, self.filter.Y_pred)
+                    self.filter.y_pred = np.where(relocalise[:, None], np.einsum("nij,nj->ni", Yn, x_odo), self.filter.y_pred)
+                    self._rejects = np.where(relocalise, 0, self._rejects)
+                    rejected = rejected & ~relocalise[:, None]
+        used = valid & ~rejected
         self._locked |= used.all(axis=1)
         i_s, I_s = observation_information(z, R, mask=used)
         if self.estimator in ("fuzzy", "fixed"):
@@ -359,7 +362,8 @@ class Controller:
             x_use = x_est
         u, w = commands(x_use[:, 0], x_use[:, 1], self.gains)
         if self.use_avoidance:
-            av = self.avoid.step(r, x_use[:, 0], dt)
+            prefer = {"corridor": None, "wall-left": -1.0, "wall-right": 1.0}[self.mode]
+            av = self.avoid.step(r, x_use[:, 0], dt, prefer)
         else:
             z0 = np.zeros(n)
             av = {"psi": z0, "omega_p": z0, "x_a": z0, "f_t": z0, "f_r": z0, "obstacle": np.zeros(n, bool)}
@@ -375,7 +379,7 @@ class Controller:
             "sonar_state": z,
             "sonar_valid": s.valid,
             "sonar_used": used.any(axis=1),
-            "gate_rejected": rejected,
+            "gate_rejected": rejected.any(axis=1),
             "odometry_state": x_odo,
             "d_left": s.d_left,
             "d_right": s.d_right,
@@ -391,4 +395,6 @@ class Controller:
             e = np.asarray(obs.true_state, dtype=float) - x_est
             Yi = np.linalg.inv(P_est)
             info["nees"] = np.einsum("ni,nij,nj->n", e, Yi, e)
+        if self.record:
+            self.history.append({"t": self._t, "u": u_s.copy(), "omega": w_s.copy(), "saturated": sat.copy(), **info})
         return Command(u=u_s, omega=w_s, saturated=sat, info=info)

@@ -1,0 +1,97 @@
+"""Per-step cost of the controller stack (estimator + law + avoidance + saturation).
+
+Measures, in the same run:
+
+- one robot: ``Controller.step`` for N = 1, against the bare law (``TrueStateController``);
+- a batch of N robots (default 1000): one vectorised ``Controller.step`` against the naive peer, a
+  Python loop over N single-robot controllers doing the same work.
+
+Prints microseconds per robot-step and the ratios. Usage::
+
+    python benchmarks/bench_controller.py [--n 1000] [--steps 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from corridornav.analysis import load_gains
+from corridornav.design import Observation, TrueStateController, load_robot
+from corridornav.design.controller import Controller
+
+
+def _observations(n: int, steps: int, rng: np.random.Generator, n_sonar: int) -> list[Observation]:
+    obs = []
+    for k in range(steps):
+        r = rng.uniform(0.3, 5.0, (n, n_sonar))
+        r[:, [0, 15]] = 0.56 + 0.01 * rng.standard_normal((n, 2))
+        r[:, [7, 8]] = 0.56 + 0.01 * rng.standard_normal((n, 2))
+        r[:, 3] = np.where(rng.random(n) < 0.2, 0.6, 5.0)  # sometimes an obstacle ahead
+        fresh = rng.random((n, n_sonar)) < 0.3
+        wheels = 0.3 + 0.01 * rng.standard_normal((n, 2))
+        obs.append(Observation(t=0.1 * k, ranges=r, fresh=fresh, wheel_speeds=wheels, true_state=np.zeros((n, 2))))
+    return obs
+
+
+def _slice(o: Observation, j: int) -> Observation:
+    return Observation(t=o.t, ranges=o.ranges[j:j + 1], fresh=o.fresh[j:j + 1], wheel_speeds=o.wheel_speeds[j:j + 1],
+                       true_state=o.true_state[j:j + 1])
+
+
+def _time(fn, repeat: int = 3) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000, help="robots in the batch")
+    ap.add_argument("--steps", type=int, default=200, help="steps per timing")
+    ap.add_argument("--loop-robots", type=int, default=100, help="robots timed in the naive loop (scaled to --n)")
+    args = ap.parse_args(argv)
+    gains, robot = load_gains("paper"), load_robot("pioneer-2dx")
+    rng = np.random.default_rng(0)
+
+    # --- single robot
+    obs1 = _observations(1, args.steps, rng, robot.sonar.n)
+
+    def run(ctl, obs):
+        ctl.reset(obs[0].ranges.shape[0])
+        for o in obs:
+            ctl.step(o)
+
+    t_ctl1 = _time(lambda: run(Controller(gains, robot), obs1)) / args.steps
+    t_law1 = _time(lambda: run(TrueStateController(gains, robot), obs1)) / args.steps
+    print(f"single robot: Controller.step {t_ctl1 * 1e6:8.1f} us/step; bare law (TrueStateController) {t_law1 * 1e6:6.1f} us/step; "
+          f"ratio {t_ctl1 / t_law1:.1f}x; control period {robot.dt * 1e3:.0f} ms -> {t_ctl1 / robot.dt:.2%} of a period")
+
+    # --- batch
+    steps_b = max(10, args.steps // 4)
+    obsN = _observations(args.n, steps_b, rng, robot.sonar.n)
+    t_batch = _time(lambda: run(Controller(gains, robot), obsN)) / steps_b
+    m = min(args.loop_robots, args.n)
+    singles = [Controller(gains, robot) for _ in range(m)]
+    sliced = [[_slice(o, j) for o in obsN] for j in range(m)]
+
+    def loop():
+        for c in singles:
+            c.reset(1)
+        for k in range(steps_b):
+            for j, c in enumerate(singles):
+                c.step(sliced[j][k])
+
+    t_loop = _time(loop, repeat=1) / steps_b * (args.n / m)
+    print(f"batch N={args.n}: vectorised {t_batch * 1e3:8.2f} ms/step ({t_batch / args.n * 1e6:.2f} us/robot-step); "
+          f"naive Python loop peer {t_loop * 1e3:8.1f} ms/step ({t_loop / args.n * 1e6:.1f} us/robot-step, timed on {m} robots); "
+          f"speed-up {t_loop / t_batch:.0f}x")
+
+
+if __name__ == "__main__":
+    main()
