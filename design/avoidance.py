@@ -25,7 +25,7 @@ Choices (the paper leaves them open; documented in ``docs/controller.md``)
   ``x_a(k)`` and ``f_t/K``, so ``0 <= x_a <= a/K`` at every sample from rest, the bound the claim
   ``omega_bound_with_avoidance`` (``psi_max = a/K``) relies on.
 - **The sign of f_r.** ``sign(0) = 0`` would not steer round an obstacle dead ahead; the side is
-  latched when an avoidance episode starts (``sign(f_r)``, or on a tie toward the centre line,
+  latched when an avoidance episode starts (``x_a`` below 5 % of ``a/K``; ``sign(f_r)``, or on a tie toward the centre line,
   ``-sign(x_tilde)``, left if ``x_tilde = 0``; away from the wall when following one) and switched only when ``|f_r| > flip * a`` points the other way, so sonar
   noise cannot make the robot chatter between the two sides.
 """
@@ -123,6 +123,7 @@ class Avoidance:
         self.ring = ring
         self.selector = ObstacleSelector(sector=float(sector), lane=float(lane))
         self.flip = float(flip)
+        self.relatch = 0.05
         self._cos = np.cos(ring.poses[:, 2])
         self._sin = np.sin(ring.poses[:, 2])
         self.x_a = np.zeros(0)
@@ -144,7 +145,8 @@ class Avoidance:
         f_t = np.max(f * self._cos[None, :], axis=1, initial=0.0)
         f_t = np.clip(f_t, 0.0, g.a)
         f_r = -(f * self._sin[None, :]).sum(axis=1)
-        starting = (self.side == 0) | (self.x_a <= 1e-12 * max(g.a, 1e-300))
+        # a new episode once the previous one has died down (x_a below 5 % of its range)
+        starting = (self.side == 0) | (self.x_a <= self.relatch * g.a)
         default = np.where(x_tilde > 0, -1.0, 1.0) if prefer is None else np.full(len(f_t), float(prefer))
         side_new = np.where(np.abs(f_r) > 0, np.sign(f_r), default)
         strong_flip = (np.abs(f_r) > self.flip * g.a) & (np.sign(f_r) != self.side)
