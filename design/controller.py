@@ -33,7 +33,7 @@ from corridornav.analysis.law import commands
 
 from .avoidance import Avoidance
 from .fuzzy import FuzzyCovariance
-from .information_filter import DecentralizedInformationFilter, observation_information
+from .information_filter import DecentralizedInformationFilter, info_from_state, observation_information
 from .interface import MODES, Command, Observation, saturate
 from .odometry import body_velocity, check_wheel_speeds, odometry_jacobian, odometry_noise, odometry_step
 from .robot import RobotProfile
@@ -101,6 +101,16 @@ class Controller:
         to the footprint radius + 0.10 m.
     scheme : {"exact", "paper"}
         Integration of eq. (20).
+    corner_switch : bool
+        Wall modes, concave corners (a wall across the path): the wall ahead becomes the followed
+        wall, assumed perpendicular to the old one (``phi -= 90 deg`` toward the turn, std 10 deg
+        added). It triggers when every front transducer (``|heading| <= 20 deg``) sees a
+        consistent surface (spread < 0.15 m) closer than ``d_wall + 0.6 m`` while the robot is
+        aligned with the old wall (``d_tilde`` then comes from that front distance), or, as a
+        fallback, when the heading has turned past 45 deg away from a wall no longer seen
+        (``d_tilde`` restarts at 0 with the prior's uncertainty). The gate waits for the next
+        sonar fix. Without it the heading relative to the *old* wall makes the law turn back into
+        the corner.
     record : bool
         Keep every period's ``Command.info`` (plus ``t``) in :attr:`history` (for plots such as
         the paper's Figs. 9 and 11; memory grows with N and the run's length).
@@ -139,6 +149,7 @@ class Controller:
         sector: float = math.radians(90.0),
         scheme: str = "exact",
         record: bool = False,
+        corner_switch: bool = True,
     ) -> None:
         if not isinstance(gains, GainSet):
             raise TypeError(f"Controller.gains: expected a GainSet, got {type(gains).__name__}")
@@ -187,6 +198,12 @@ class Controller:
         self.filter = DecentralizedInformationFilter(2)
         self.n = 0
         self.record = bool(record)
+        self.corner_switch = bool(corner_switch) and mode != "corridor"
+        self.corner_distance = 0.6
+        heading = np.angle(np.exp(1j * robot.sonar.poses[:, 2]))
+        self._front = np.flatnonzero(np.abs(heading) <= math.radians(20.0))
+        if self.corner_switch and self._front.size == 0:
+            self.corner_switch = False
         self.history: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------------ state
@@ -212,6 +229,7 @@ class Controller:
         self._rejects = np.zeros(n, dtype=int)
         self._interval = np.full((n, self.robot.sonar.n), self._reuse)
         self._locked = np.zeros(n, dtype=bool)
+        self._await_new_wall = np.zeros(n, dtype=bool)
         self.history = []
         self._last_cmd = np.zeros((n, 2))
 
@@ -224,6 +242,46 @@ class Controller:
     def covariance(self) -> np.ndarray:
         """Current covariance of the estimate, shape (N, 2, 2)."""
         return self._held_P.copy() if self.estimator == "sonar" else self.filter.P
+
+    # ------------------------------------------------------------------ corners
+    def _switch_corner(self, r: np.ndarray, s: Any) -> np.ndarray:
+        """Wall modes: make a wall ahead the followed wall (see ``corner_switch``). Returns the robots switched."""
+        n = self.n
+        side = self.mode.split("-")[1]
+        turn = 1.0 if side == "right" else -1.0  # the robot turns away from the followed wall
+        ring = self.robot.sonar
+        x_f = self.filter.x
+        P_f = self.filter.P
+        # a wall ahead: every front transducer (|heading| <= 20 deg) echoes, consistently
+        fr = self._front
+        rf = r[:, fr]
+        ok = np.isfinite(rf) & (rf > ring.range_min) & (rf < ring.range_max)
+        ex = ring.poses[fr, 0] + np.where(ok, rf, 0.0) * np.cos(ring.poses[fr, 2])
+        d_front = np.where(ok, ex, np.inf).min(axis=1)
+        spread = np.where(ok, ex, -np.inf).max(axis=1) - d_front
+        ahead = ok.all(axis=1) & (spread < 0.15) & (d_front <= self.d_wall + self.corner_distance)
+        aligned = np.abs(x_f[:, 1]) < math.pi / 4
+        front = ahead & aligned & self._locked
+        # fallback: turned past 45 deg away from a wall no longer seen
+        late = (turn * x_f[:, 1] > math.pi / 4) & ~s.side_valid[side]
+        switched = front | late
+        if np.any(switched):
+            from corridornav.analysis.law import wall_error
+
+            x_new = np.stack([
+                np.where(front, wall_error(np.where(front, d_front, self.d_wall), self.d_wall, side), 0.0),
+                x_f[:, 1] - turn * math.pi / 2,
+            ], axis=1)
+            P_new = np.zeros((n, 2, 2))
+            P_new[:, 0, 0] = np.where(front, 0.05**2, self.initial_std[0] ** 2)
+            P_new[:, 1, 1] = P_f[:, 1, 1] + math.radians(10.0) ** 2  # walls meet at about right angles
+            y_new, Y_new = info_from_state(x_new, P_new)
+            self.filter.y = np.where(switched[:, None], y_new, self.filter.y)
+            self.filter.Y = np.where(switched[:, None, None], Y_new, self.filter.Y)
+            self._locked &= ~switched
+            # the old wall is still in view of the side pair: ignore it until it is lost
+            self._await_new_wall |= front
+        return switched
 
     # ------------------------------------------------------------------ step
     def _check(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -311,7 +369,9 @@ class Controller:
         # 3. sonar local filter, gate, global fusion (eqs. 26-28)
         idx = [i for side in self.geometry.sides for i in self.geometry.index[side]]
         any_fresh = fresh[:, idx].any(axis=1)
-        valid = s.valid & any_fresh[:, None]
+        if self.corner_switch:
+            self._await_new_wall &= s.side_valid[self.mode.split("-")[1]]
+        valid = s.valid & any_fresh[:, None] & ~self._await_new_wall[:, None]
         age = np.where(np.isfinite(self._age), self._age, 0.0)
         P_pred = self.filter.P
         sig2 = (np.maximum(ring.noise_rel * np.where(np.isfinite(r), r, 0.0), self.sonar_floor)) ** 2 * self._interval
@@ -353,6 +413,9 @@ class Controller:
             self._held = np.where(valid, z, self._held)
             Rd = np.where(valid[:, :, None] & valid[:, None, :], R, self._held_P)
             self._held_P = Rd
+        switched = np.zeros(n, dtype=bool)
+        if self.corner_switch and self.estimator != "sonar":
+            switched = self._switch_corner(r, s)
         x_est = self.state_estimate
         P_est = self.covariance
         # 4. law, avoidance
@@ -380,6 +443,7 @@ class Controller:
             "sonar_valid": s.valid,
             "sonar_used": used.any(axis=1),
             "gate_rejected": rejected.any(axis=1),
+            "corner_switch": switched,
             "odometry_state": x_odo,
             "d_left": s.d_left,
             "d_right": s.d_right,
