@@ -300,14 +300,14 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
         nth = th + dth
         if check:
             d = _point_clearance(nx, ny, segs, circs)
-            if d < clear_min[i]:
-                clear_min[i] = d
             if d < rad:
                 hit[i] = True
                 active[i] = False
                 ua = 0.0
                 wa = 0.0
                 continue
+            if d < clear_min[i]:
+                clear_min[i] = d
         x = nx
         y = ny
         th = nth
