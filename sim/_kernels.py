@@ -13,9 +13,14 @@ prints both): the broadcast ray cast allocates (rays x segments) temporaries and
 from __future__ import annotations
 
 import math
+import os
 
-import numpy as np
-from numba import njit, prange
+# Idle OpenMP workers must not spin on the core the numpy glue needs (2-core machines, shared CI):
+# measured 2x faster batches with a passive wait policy. A user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
+from numba import njit, prange  # noqa: E402
 
 _EPS = 1e-12
 
@@ -252,6 +257,15 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
     el = 0.0
     er = 0.0
     hit[i] = False
+    if not active[i]:
+        for f in range(F):
+            pose_fire[i, f, 0] = x
+            pose_fire[i, f, 1] = y
+            pose_fire[i, f, 2] = th
+        enc[i, 0] = 0.0
+        enc[i, 1] = 0.0
+        clear_min[i] = math.inf
+        return
     # Conservative advancement: a robot farther than its possible travel in this period from
     # every surface cannot collide, so its sub-steps skip the distance computation.
     d0 = _point_clearance(x, y, segs, circs)

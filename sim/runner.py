@@ -301,7 +301,10 @@ def simulate_batch(
     tracker = ReferenceTracker(scenario.reference, N)
     gens = [np.random.default_rng(s) for s in seed_list]
     chunk = 64
-    n_norm, n_unif = 2 + ns, 4 + ns
+    # random numbers per robot and period: 2 normals + 4 uniforms for the wheels, one normal and one
+    # uniform per transducer firing in the period (at most f_max)
+    f_max = max(len(sonar.schedule(j)[0]) for j in range(64))
+    n_norm, n_unif = 2 + max(f_max, ns if options.warmup else 0), 4 + max(f_max, ns if options.warmup else 0)
 
     def draw_chunk() -> tuple[np.ndarray, np.ndarray]:
         nor = np.empty((N, chunk, n_norm))
@@ -356,7 +359,11 @@ def simulate_batch(
     goal_time: list[float | None] = [None] * N
     labels = scenario.surface_labels()
 
+    any_faults = any(fault_lists)
+
     def apply_faults(readings: np.ndarray, trans: np.ndarray, t_fire: float) -> np.ndarray:
+        if not any_faults:
+            return readings
         for i, fl in enumerate(fault_lists):
             for f in fl:
                 if f.start <= t_fire < f.stop:
@@ -372,7 +379,7 @@ def simulate_batch(
         allt = np.arange(ns)
         pf = np.repeat(plant[:, None, :3], ns, axis=1)
         true = sonar.true_ranges(np.ascontiguousarray(pf), allt, segs, circs)
-        held = apply_faults(sonar.readings(true, nd[:, 2:], ud[:, 4:]), allt, 0.0)
+        held = apply_faults(sonar.readings(true, nd[:, 2:2 + ns], ud[:, 4:4 + ns]), allt, 0.0)
         fresh[:] = True
 
     initial_state = tracker.update(plant[:, :3])
@@ -445,12 +452,20 @@ def simulate_batch(
         clear_a[:, k] = cmin - robot.footprint_radius
         enc_speed = odo.report(enc, dt)
         fresh = np.zeros((N, ns), dtype=bool)
-        if len(trans):
-            true = sonar.true_ranges(pf, trans, segs, circs)
-            rd = sonar.readings(true, nd[:, 2:][:, trans], ud[:, 4:][:, trans])
-            rd = apply_faults(rd, trans, tk)
-            held[:, trans] = rd
-            fresh[:, trans] = True
+        live = np.flatnonzero(moving | hit)
+        if len(trans) and len(live):
+            F = len(trans)
+            sub_pf = pf if len(live) == N else np.ascontiguousarray(pf[live])
+            true = sonar.true_ranges(sub_pf, trans, segs, circs)
+            rd = sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
+            rd_all = np.zeros((N, F))
+            rd_all[live] = rd
+            rd_all = apply_faults(rd_all, trans, tk)
+            held[np.ix_(live, trans)] = rd_all[live]
+            fresh[np.ix_(live, trans)] = True
+        stopped = ~moving & ~hit & (length == k + 1)
+        if stopped.any():
+            clear_a[stopped, k] = _kernels.clearances(np.ascontiguousarray(plant[stopped, :2]), segs, circs) - robot.footprint_radius
         if hit.any():
             for i in np.flatnonzero(hit):
                 p = plant[i, :3]
