@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 
-from corridornav._version import __version__
 from corridornav.analysis._io import ConfigError, check_number
 from corridornav.analysis.gains import GainSet
 from corridornav.design.interface import BatchController, Command, Observation, TrueStateController
@@ -499,6 +498,12 @@ def simulate_batch(
                                        robot.sonar.range_max))
     import numba
 
+    try:
+        from importlib.metadata import version
+
+        cn_version = version("corridornav")
+    except Exception:  # noqa: BLE001 - running from a source tree without metadata
+        cn_version = "unknown"
     meta = {
         "scenario": scenario.to_dict(),
         "scenario_source": scenario.source,
@@ -507,7 +512,7 @@ def simulate_batch(
         "controller": ctrl_name,
         "options": asdict(options),
         "dt": dt,
-        "versions": {"corridornav": __version__, "numpy": np.__version__, "numba": numba.__version__},
+        "versions": {"corridornav": cn_version, "numpy": np.__version__, "numba": numba.__version__},
     }
     robot_meta = [{"seed": seed_list[i], "start": starts[i].tolist(), "gains": gains_list[i].to_dict(),
                    "faults": [asdict(f) for f in fault_lists[i]]} for i in range(N)]
