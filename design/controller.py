@@ -353,7 +353,8 @@ class Controller:
         else:
             side = self.mode.split("-")[1]
             d_side = s.d_left if side == "left" else s.d_right
-            product = self.fuzzy.product_range[0] * (d_side / self.d_wall) ** 2
+            # wall modes: the followed wall at up to 2 d_wall counts as "small", as both walls of a corridor
+            product = self.fuzzy.product_range[0] * (d_side / (2 * self.d_wall)) ** 2
         if self.estimator == "fuzzy":
             r1, r2 = self.fuzzy(product, s.diff)
         else:

@@ -149,7 +149,7 @@ class FuzzyCovariance:
         >>> fz = FuzzyCovariance()
         >>> r1, r2 = fz(np.array([0.45, 4.0]), np.array([0.0, 0.0]))
         >>> r1.tolist(), r2.tolist()
-        [[1.0, 30.0], [10.0, 2.0]]
+        ([1.0, 30.0], [10.0, 2.0])
         """
         p = np.nan_to_num(np.asarray(product, dtype=float), nan=np.inf)
         d = np.nan_to_num(np.asarray(diff, dtype=float), nan=np.inf)
