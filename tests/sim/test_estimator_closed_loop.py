@@ -57,3 +57,21 @@ def test_side_sonar_fault_in_simulator(paper, pioneer, tmp_path):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+@pytest.mark.slow
+def test_wall_following_corner_switch(paper, pioneer):
+    """paper-wall-following: the wall ahead becomes the followed wall; after the corner the estimate tracks the new wall."""
+    ctls = []
+    g = paper.replace(k_psi=1.0)
+    b = simulate_batch("paper-wall-following", pioneer, g, n=4, seeds=0, controller=_factory(ctls))
+    hist = ctls[0].history
+    sw = np.stack([h["corner_switch"] for h in hist], axis=1)  # (N, T)
+    est = np.stack([h["state_estimate"] for h in hist], axis=1)
+    T = sw.shape[1]
+    alive = np.arange(T)[None, :] < np.asarray(b.length)[:, None]
+    assert np.all(sw.any(axis=1)), "every robot switches to the corner wall"
+    after = alive & (b.pose[:, :T, 1] > 1.5)  # on the straight part of the second wall
+    assert after.sum() > 100
+    err = np.abs(est - b.state[:, :T])[after]
+    assert np.sqrt(np.mean(err[:, 0] ** 2)) < 0.05 and np.sqrt(np.mean(err[:, 1] ** 2)) < np.radians(5)
