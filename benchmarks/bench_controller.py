@@ -17,7 +17,6 @@ import argparse
 import time
 
 import numpy as np
-
 from corridornav.analysis import load_gains
 from corridornav.design import Observation, TrueStateController, load_robot
 from corridornav.design.controller import Controller

@@ -27,12 +27,11 @@ import os
 import time
 
 import numpy as np
-from scipy.stats import chi2
-
 from corridornav.analysis import load_gains
 from corridornav.design import load_robot
 from corridornav.design.controller import Controller
 from corridornav.sim.runner import simulate_batch
+from scipy.stats import chi2
 
 ESTIMATORS = ("fuzzy", "fixed", "sonar", "odometry")
 SCENARIOS = ("paper-corridor", "paper-wall-following")

@@ -36,13 +36,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from corridornav.analysis.gains import GainSet
 from corridornav.analysis.law import avoidance_turn_rate
 
 from .robot import SonarRing
 
-__all__ = ["ObstacleSelector", "force_magnitude", "impedance_step", "Avoidance"]
+__all__ = ["Avoidance", "ObstacleSelector", "force_magnitude", "impedance_step"]
 
 
 def force_magnitude(d: np.ndarray, gains: GainSet) -> np.ndarray:

@@ -26,10 +26,9 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.stats import chi2
-
 from corridornav.analysis.gains import GainSet
 from corridornav.analysis.law import commands
+from scipy.stats import chi2
 
 from .avoidance import Avoidance
 from .fuzzy import FuzzyCovariance
@@ -39,7 +38,7 @@ from .odometry import body_velocity, check_wheel_speeds, odometry_jacobian, odom
 from .robot import RobotProfile
 from .sonar_state import check_ranges, side_geometry, sonar_covariance, sonar_state
 
-__all__ = ["Controller", "ESTIMATORS", "STATE_SOURCES"]
+__all__ = ["ESTIMATORS", "STATE_SOURCES", "Controller"]
 
 #: ``fuzzy``: information filter with Table 1's covariances; ``fixed``: the model covariances
 #: (R1 = R2 = 1); ``sonar``: the latest valid sonar states, held; ``odometry``: dead reckoning.

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FuzzyCovariance", "TABLE1", "triangular_memberships"]
+__all__ = ["TABLE1", "FuzzyCovariance", "triangular_memberships"]
 
 #: Table 1: ``(diff set, product set) -> (R1 set, R2 set)``.
 TABLE1: dict[tuple[str, str], tuple[str, str]] = {
@@ -122,7 +122,7 @@ class FuzzyCovariance:
         object.__setattr__(self, "_c2", c2)
 
     @classmethod
-    def for_ring(cls, spacing: float, validity_angle: float, **kw: object) -> "FuzzyCovariance":
+    def for_ring(cls, spacing: float, validity_angle: float, **kw: object) -> FuzzyCovariance:
         """Defaults with ``diff_range = (0, spacing sin(validity_angle))`` for a ring's side pairs."""
         return cls(diff_range=(0.0, float(spacing) * math.sin(float(validity_angle))), **kw)  # type: ignore[arg-type]
 

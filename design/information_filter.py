@@ -36,13 +36,13 @@ from collections.abc import Sequence
 import numpy as np
 
 __all__ = [
-    "inv2",
+    "DecentralizedInformationFilter",
+    "fuse_local_filters",
     "info_from_state",
-    "state_from_info",
+    "inv2",
     "observation_information",
     "predict_information",
-    "fuse_local_filters",
-    "DecentralizedInformationFilter",
+    "state_from_info",
 ]
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from .robot import RobotProfile
 
-__all__ = ["body_velocity", "odometry_step", "odometry_jacobian", "odometry_noise", "check_wheel_speeds"]
+__all__ = ["body_velocity", "check_wheel_speeds", "odometry_jacobian", "odometry_noise", "odometry_step"]
 
 SCHEMES = ("exact", "paper")
 

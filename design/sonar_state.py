@@ -40,13 +40,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from corridornav.analysis.law import wall_error
 
 from .interface import MODES
 from .robot import SonarRing
 
-__all__ = ["SideGeometry", "SonarState", "side_geometry", "sonar_state", "sonar_covariance", "check_ranges"]
+__all__ = ["SideGeometry", "SonarState", "check_ranges", "side_geometry", "sonar_covariance", "sonar_state"]
 
 
 @dataclass(frozen=True)

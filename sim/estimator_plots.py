@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import atomic_write_bytes
 
 __all__ = ["history_arrays", "plot_estimator"]

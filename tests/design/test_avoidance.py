@@ -1,13 +1,11 @@
-import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-from scipy.signal import cont2discrete
-
 from corridornav.analysis.bounds import avoidance_sup
 from corridornav.design.avoidance import Avoidance, force_magnitude, impedance_step
-
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.signal import cont2discrete
 from synthetic_corridor import Corridor, sonar_ranges
 
 
@@ -94,7 +92,6 @@ def test_corridor_walls_are_not_obstacles(paper, pioneer):
 
 
 def test_no_avoidance_in_an_empty_corridor(paper, pioneer):
-    import sys
 
     from corridornav.design.controller import Controller
     from synthetic_corridor import run

@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 import skfuzzy
-from simpful import FuzzySet, FuzzySystem, LinguisticVariable, Triangular_MF
-
 from corridornav.design.fuzzy import DIFF_SETS, PRODUCT_SETS, TABLE1, FuzzyCovariance, triangular_memberships
+from simpful import FuzzySet, FuzzySystem, LinguisticVariable, Triangular_MF
 
 
 def _simpful_system(fz: FuzzyCovariance) -> FuzzySystem:

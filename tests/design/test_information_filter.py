@@ -1,10 +1,5 @@
 import numpy as np
 import pytest
-from filterpy.kalman import KalmanFilter
-from scipy.linalg import block_diag
-from scipy.stats import chi2
-
-from corridornav.analysis import load_gains
 from corridornav.design.controller import Controller
 from corridornav.design.information_filter import (
     DecentralizedInformationFilter,
@@ -15,7 +10,9 @@ from corridornav.design.information_filter import (
     predict_information,
     state_from_info,
 )
-
+from filterpy.kalman import KalmanFilter
+from scipy.linalg import block_diag
+from scipy.stats import chi2
 from synthetic_corridor import Corridor, run
 
 

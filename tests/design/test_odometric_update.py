@@ -2,9 +2,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from corridornav.design.odometry import body_velocity, check_wheel_speeds, odometry_jacobian, odometry_noise, odometry_step
+from scipy.integrate import solve_ivp
 
 
 def test_exact_scheme_matches_ode(rng):

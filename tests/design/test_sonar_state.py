@@ -2,12 +2,11 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-from shapely.geometry import LineString, Point
-
-from corridornav.design import RobotProfile, SonarRing
+from corridornav.design import SonarRing
 from corridornav.design.sonar_state import side_geometry, sonar_covariance, sonar_state
-
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Point
 from synthetic_corridor import Corridor, sonar_ranges
 
 

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from corridornav.design.controller import Controller
 from corridornav.sim.estimator_plots import history_arrays, plot_estimator
 from corridornav.sim.runner import SonarFault, simulate_batch
