@@ -303,7 +303,10 @@ def simulate_batch(
     # random numbers per robot and period: 2 normals + 4 uniforms for the wheels, one normal and one
     # uniform per transducer firing in the period (at most f_max)
     f_max = max(len(sonar.schedule(j)[0]) for j in range(64))
-    n_norm, n_unif = 2 + max(f_max, ns if options.warmup else 0), 4 + max(f_max, ns if options.warmup else 0)
+    n_norm, n_unif = 2 + f_max, 4 + f_max
+    if options.warmup:  # the warm-up ring comes first in each robot's stream
+        warm_n = np.stack([g.standard_normal(ns) for g in gens]) if N else np.zeros((0, ns))
+        warm_u = np.stack([g.random(ns) for g in gens]) if N else np.zeros((0, ns))
 
     def draw_chunk() -> tuple[np.ndarray, np.ndarray]:
         nor = np.empty((N, chunk, n_norm))
@@ -332,19 +335,19 @@ def simulate_batch(
     guard = robot.wheel_speed_max * dt * 2.0 + 1e-3
     params = np.array([h, acc, alp, robot.wheel_speed_max, half_track, odo.true_track, robot.footprint_radius, guard])
 
-    # --- storage (N, K+1, ...)
+    # --- storage, time-major (K+1, N, ...) so that recording a row is contiguous
     R = K + 1
     t = np.arange(R) * dt
-    pose_a = np.zeros((N, R, 3))
-    state_a = np.zeros((N, R, 2))
-    est_a = np.full((N, R, 2), np.nan)
-    u_a = np.zeros((N, R))
-    w_a = np.zeros((N, R))
-    sat_a = np.zeros((N, R), dtype=bool)
-    odo_a = np.zeros((N, R, 2))
-    rng_a = np.zeros((N, R, ns))
-    fresh_a = np.zeros((N, R, ns), dtype=bool)
-    clear_a = np.zeros((N, R))
+    pose_a = np.zeros((R, N, 3))
+    state_a = np.zeros((R, N, 2))
+    est_a = np.full((R, N, 2), np.nan)
+    u_a = np.zeros((R, N))
+    w_a = np.zeros((R, N))
+    sat_a = np.zeros((R, N), dtype=bool)
+    odo_a = np.zeros((R, N, 2))
+    rng_a = np.zeros((R, N, ns))
+    fresh_a = np.zeros((R, N, ns), dtype=bool)
+    clear_a = np.zeros((R, N))
 
     plant = np.zeros((N, 5))
     plant[:, :3] = starts
@@ -374,11 +377,10 @@ def simulate_batch(
     fresh = np.zeros((N, ns), dtype=bool)
     enc_speed = np.zeros((N, 2))
     if options.warmup:
-        nd, ud = draws()
         allt = np.arange(ns)
         pf = np.repeat(plant[:, None, :3], ns, axis=1)
         true = sonar.true_ranges(np.ascontiguousarray(pf), allt, segs, circs)
-        held = apply_faults(sonar.readings(true, nd[:, 2:2 + ns], ud[:, 4:4 + ns]), allt, 0.0)
+        held = apply_faults(sonar.readings(true, warm_n, warm_u), allt, 0.0)
         fresh[:] = True
 
     initial_state = tracker.update(plant[:, :3])
@@ -428,18 +430,18 @@ def simulate_batch(
         u = np.where(moving, u, 0.0)
         w = np.where(moving, w, 0.0)
         # --- record row k
-        pose_a[:, k] = plant[:, :3]
-        state_a[:, k] = xs
+        pose_a[k] = plant[:, :3]
+        state_a[k] = xs
         if se is not None:
-            est_a[:, k] = np.asarray(se, dtype=float).reshape(N, 2)
-        u_a[:, k] = u
-        w_a[:, k] = w
-        sat_a[:, k] = sat & moving
-        odo_a[:, k] = enc_speed
-        rng_a[:, k] = held
-        fresh_a[:, k] = fresh
+            est_a[k] = np.asarray(se, dtype=float).reshape(N, 2)
+        u_a[k] = u
+        w_a[k] = w
+        sat_a[k] = sat & moving
+        odo_a[k] = enc_speed
+        rng_a[k] = held
+        fresh_a[k] = fresh
         if not alive.any():
-            clear_a[:, k] = _kernels.clearances(np.ascontiguousarray(plant[:, :2]), segs, circs) - robot.footprint_radius
+            clear_a[k] = _kernels.clearances(np.ascontiguousarray(plant[:, :2]), segs, circs) - robot.footprint_radius
             break
         # --- period k: plant, sonar, encoders
         trans, sub = sonar.schedule(k)
@@ -448,7 +450,7 @@ def simulate_batch(
         cmdv = np.ascontiguousarray(np.column_stack([u, w]))
         pf = np.zeros((N, len(trans), 3))
         _kernels.plant_period(plant, cmdv, moving, gw, params, n_sub, sub, segs, circs, pf, enc, cmin, hit)
-        clear_a[:, k] = cmin - robot.footprint_radius
+        clear_a[k] = cmin - robot.footprint_radius
         enc_speed = odo.report(enc, dt)
         fresh = np.zeros((N, ns), dtype=bool)
         live = np.flatnonzero(moving | hit)
@@ -464,7 +466,7 @@ def simulate_batch(
             fresh[np.ix_(live, trans)] = True
         stopped = ~moving & ~hit & (length == k + 1)
         if stopped.any():
-            clear_a[stopped, k] = _kernels.clearances(np.ascontiguousarray(plant[stopped, :2]), segs, circs) - robot.footprint_radius
+            clear_a[k, stopped] = _kernels.clearances(np.ascontiguousarray(plant[stopped, :2]), segs, circs) - robot.footprint_radius
         if hit.any():
             for i in np.flatnonzero(hit):
                 p = plant[i, :3]
@@ -479,7 +481,11 @@ def simulate_batch(
             pending |= hit
         k += 1
 
-    # --- forward-fill rows after each robot's end, metrics, sonar-invalid intervals
+    # --- robot-major views of the rows used; forward-fill rows after each robot's end; metrics, events
+    rows = k + 1
+    t = t[:rows]
+    pose_a, state_a, est_a, u_a, w_a, sat_a, odo_a, rng_a, fresh_a, clear_a = (
+        a[:rows].swapaxes(0, 1) for a in (pose_a, state_a, est_a, u_a, w_a, sat_a, odo_a, rng_a, fresh_a, clear_a))
     pairs = robot.sonar.side_pairs()
     metrics = []
     for i in range(N):
