@@ -21,6 +21,7 @@ import argparse
 import cProfile
 import io
 import math
+import os
 import pstats
 import subprocess
 import sys
@@ -113,7 +114,7 @@ def bench_full(quick: bool) -> None:
     r = load_robot("pioneer-2dx")
     N = 200 if quick else 1000
     rng = np.random.default_rng(1)
-    starts = np.column_stack([np.full(N, 0.6), rng.uniform(-0.35, 0.35, N), rng.uniform(-0.15, 0.15, N)])
+    starts = np.column_stack([np.full(N, 0.6), rng.uniform(-0.3, 0.3, N), rng.uniform(-0.1, 0.1, N)])
     simulate_batch("paper-corridor", r, g, n=80, duration=1.0)  # JIT / cache load
     print(f"2. full stack, {N} robots (16 sonars x 5 rays, Pioneer firing, specular, multipath, noise, dropouts, odometry,"
           f" 10 plant sub-steps, collision checks, TrueStateController)")
@@ -210,18 +211,36 @@ def bench_raycast(quick: bool) -> None:
 def bench_memory(quick: bool) -> None:
     N = 200 if quick else 1000
     code = (
-        "import resource, numpy as np\n"
+        "import numpy as np\n"
+        "def hwm():\n"
+        "    for line in open('/proc/self/status'):\n"
+        "        if line.startswith('VmHWM:'):\n"
+        "            return int(line.split()[1])\n"
         "from corridornav.analysis import load_gains\nfrom corridornav.design import load_robot\n"
         "from corridornav.sim import simulate_batch\n"
         "g = load_gains('paper'); r = load_robot('pioneer-2dx')\n"
-        "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "base = hwm()\n"
         f"b = simulate_batch('paper-corridor-clear', r, g, n={N})\n"
-        "print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, int(np.sum(b.length)))\n"
+        "print(base, hwm(), int(np.sum(b.length)))\n"
     )
+    # VmHWM (peak resident set of this process's memory map), not ru_maxrss, which Linux carries over exec
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     base, peak, steps = (int(v) for v in out)
     print(f"5. memory: {N}-robot paper-corridor-clear batch ({steps} robot-steps recorded): peak RSS {peak / 1024:.0f} MB "
           f"(interpreter + imports {base / 1024:.0f} MB) (goal < 2048 MB)")
+
+
+def bench_cli() -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, "-m", "corridornav", "simulate", "--scenario", "paper-corridor", "--robot", "pioneer-2dx",
+               "--gains", "paper", "--plot", os.path.join(d, "run.png")]
+        t0 = time.perf_counter()
+        rc = subprocess.run(cmd, capture_output=True, text=True).returncode
+        t = time.perf_counter() - t0
+    print(f"6. fresh shell: `corridornav simulate --scenario paper-corridor ... --plot run.png` took {t:.2f} s "
+          f"(exit {rc}; imports, numba cache load, run, matplotlib figure)")
 
 
 def main() -> None:
@@ -230,11 +249,14 @@ def main() -> None:
     a = ap.parse_args()
     import numba
 
-    print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, numpy {np.__version__}")
+    print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, numpy {np.__version__}, "
+          f"load average {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores "
+          "(other jobs on the machine slow the multi-threaded parts)")
     bench_ideal(a.quick)
     bench_full(a.quick)
     bench_raycast(a.quick)
     bench_memory(a.quick)
+    bench_cli()
 
 
 if __name__ == "__main__":

@@ -229,6 +229,9 @@ def animate_run(result: SimResult, path: str | os.PathLike[str], scenario: Scena
     os.close(fd)
     try:
         anim.save(tmp, writer=PillowWriter(fps=fps))
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # mkstemp creates 0600; give the file the user's usual mode
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):
