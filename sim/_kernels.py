@@ -113,9 +113,57 @@ def cast_rays(origins, dirs, tmax, segs, circs):
 
 
 @njit(cache=True, inline="always")
-def _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out):
+def _seg_point_dist(px, py, x1, y1, x2, y2):
+    ex = x2 - x1
+    ey = y2 - y1
+    wx = px - x1
+    wy = py - y1
+    u = (wx * ex + wy * ey) / (ex * ex + ey * ey)
+    if u < 0.0:
+        u = 0.0
+    elif u > 1.0:
+        u = 1.0
+    return math.hypot(wx - u * ex, wy - u * ey)
+
+
+@njit(cache=True, inline="always")
+def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_valid, multipath, out):
     F = tr_pose.shape[0]
     nr = offsets.shape[0]
+    if F == 0:
+        return
+    # Spatial culling: every echo path (bounce included) stays within range_max of its transducer,
+    # so only surfaces within range_max + the ring's reach + the period's travel of the robot matter.
+    reach = 0.0
+    for f in range(F):
+        reach = max(reach, math.hypot(tr_pose[f, 0], tr_pose[f, 1]))
+    cx = poses[i, 0, 0]
+    cy = poses[i, 0, 1]
+    lim = range_max + reach + 0.2
+    for f in range(F):
+        lim = max(lim, range_max + reach + math.hypot(poses[i, f, 0] - cx, poses[i, f, 1] - cy))
+    keep = np.empty(segs_all.shape[0], dtype=np.bool_)
+    m = 0
+    for j in range(segs_all.shape[0]):
+        keep[j] = _seg_point_dist(cx, cy, segs_all[j, 0], segs_all[j, 1], segs_all[j, 2], segs_all[j, 3]) <= lim
+        if keep[j]:
+            m += 1
+    segs = np.empty((m, 4))
+    m = 0
+    for j in range(segs_all.shape[0]):
+        if keep[j]:
+            segs[m, :] = segs_all[j, :]
+            m += 1
+    mc = 0
+    for j in range(circs_all.shape[0]):
+        if math.hypot(circs_all[j, 0] - cx, circs_all[j, 1] - cy) - circs_all[j, 2] <= lim:
+            mc += 1
+    circs = np.empty((mc, 3))
+    mc = 0
+    for j in range(circs_all.shape[0]):
+        if math.hypot(circs_all[j, 0] - cx, circs_all[j, 1] - cy) - circs_all[j, 2] <= lim:
+            circs[mc, :] = circs_all[j, :]
+            mc += 1
     for f in range(F):
         x = poses[i, f, 0]
         y = poses[i, f, 1]

@@ -158,11 +158,17 @@ def test_bad_options():
         SonarModel(ring, SonarOptions(fire_groups=((0, 1),)), 0.1, 10)
 
 
-def test_sonar_kernel_matches_cast_rays(pioneer):
+@pytest.mark.parametrize("span", [4.0, 20.0])
+def test_sonar_kernel_matches_cast_rays(pioneer, span):
+    """The ring kernel (with its spatial culling) against the plain ray cast over every surface."""
     rng = np.random.default_rng(3)
-    segs = rng.uniform(-4, 4, (30, 4))
-    circs = np.zeros((0, 3))
-    poses = np.column_stack([rng.uniform(-1, 1, (40, 2)), rng.uniform(-3, 3, 40)])
+    segs = np.column_stack([rng.uniform(-span, span, (60, 1)), rng.uniform(-4, 4, (60, 1)),
+                            rng.uniform(-span, span, (60, 1)), rng.uniform(-4, 4, (60, 1))])
+    circs = np.column_stack([rng.uniform(-span, span, 8), rng.uniform(-4, 4, 8), rng.uniform(0.1, 0.5, 8)])
+    poses = np.column_stack([rng.uniform(-span / 2, span / 2, 40), rng.uniform(-1, 1, 40), rng.uniform(-3, 3, 40)])
+    inside = np.any(np.hypot(poses[:, None, 0] - circs[None, :, 0], poses[:, None, 1] - circs[None, :, 1])
+                    < circs[None, :, 2] + 0.3, axis=1)
+    poses = poses[~inside]
     P = np.repeat(poses[:, None, :], 16, axis=1)
     out = sonar_ranges(P, pioneer.sonar.poses.copy(), np.zeros(1), segs, circs, 5.0, -2.0, False)
     tp = pioneer.sonar.poses
@@ -172,4 +178,6 @@ def test_sonar_kernel_matches_cast_rays(pioneer):
     a = poses[:, 2:3] + tp[:, 2]
     t, _ = cast_rays(np.column_stack([ox.ravel(), oy.ravel()]), np.column_stack([np.cos(a).ravel(), np.sin(a).ravel()]),
                      5.0, segs, circs)
+    t = np.where(t <= 5.0, t, np.inf)
+    assert np.isfinite(t).sum() > 100
     np.testing.assert_array_equal(out.ravel(), t)
