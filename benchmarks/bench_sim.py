@@ -119,9 +119,9 @@ def bench_full(quick: bool) -> None:
     print(f"2. full stack, {N} robots (16 sonars x 5 rays, Pioneer firing, specular, multipath, noise, dropouts, odometry,"
           f" 10 plant sub-steps, collision checks, TrueStateController)")
     for name, dur in (("paper-corridor", None), ("paper-corridor-clear", 40.0 if quick else None)):
-        t, b = _t(lambda: simulate_batch(name, r, g, seeds=list(range(N)), start_poses=starts, duration=dur))
+        t, b = _t(lambda: simulate_batch(name, r, g, seeds=list(range(N)), start_poses=starts, duration=dur), repeat=2)
         steps = int(np.sum(b.length))
-        print(f"   {name}: {steps} robot-steps in {t:.2f} s = {steps / t:,.0f} robot-steps/s (goal >= 200,000); "
+        print(f"   {name} (best of 2): {steps} robot-steps in {t:.2f} s = {steps / t:,.0f} robot-steps/s (goal >= 200,000); "
               f"{b.summary()}")
     brk = _prof_breakdown(lambda: simulate_batch("paper-corridor-clear", r, g, seeds=list(range(N)), start_poses=starts,
                                                  duration=20.0))
