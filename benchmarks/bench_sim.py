@@ -42,10 +42,9 @@ def _t(fn, repeat=1):
 
 def bench_ideal(quick: bool) -> None:
     import control
-    from scipy.integrate import solve_ivp
-
     from corridornav.analysis import closed_loop_nlsys, closed_loop_rhs, load_gains
     from corridornav.sim import simulate_ideal
+    from scipy.integrate import solve_ivp
 
     g = load_gains("paper")
     n = 2000 if quick else 10_000
@@ -87,7 +86,6 @@ def _prof_breakdown(fn) -> list[tuple[str, float]]:
     fn()
     pr.disable()
     st = pstats.Stats(pr, stream=io.StringIO())
-    total = sum(v[2] for v in st.stats.values() if True) or 1.0
     groups = {
         "sonar ray cast (numba)": ("sonar_ranges_parallel", "sonar_ranges_serial"),
         "plant + collisions (numba)": ("_plant_parallel", "_plant_serial"),
@@ -119,7 +117,7 @@ def bench_full(quick: bool) -> None:
     print(f"2. full stack, {N} robots (16 sonars x 5 rays, Pioneer firing, specular, multipath, noise, dropouts, odometry,"
           f" 10 plant sub-steps, collision checks, TrueStateController)")
     for name, dur in (("paper-corridor", None), ("paper-corridor-clear", 40.0 if quick else None)):
-        t, b = _t(lambda: simulate_batch(name, r, g, seeds=list(range(N)), start_poses=starts, duration=dur), repeat=2)
+        t, b = _t(lambda name=name, dur=dur: simulate_batch(name, r, g, seeds=list(range(N)), start_poses=starts, duration=dur), repeat=2)
         steps = int(np.sum(b.length))
         print(f"   {name} (best of 2): {steps} robot-steps in {t:.2f} s = {steps / t:,.0f} robot-steps/s (goal >= 200,000); "
               f"{b.summary()}")
@@ -130,7 +128,7 @@ def bench_full(quick: bool) -> None:
     print("3. single run")
     simulate("paper-corridor-clear", r, g, duration=1.0)
     for name in ("paper-corridor", "paper-corridor-clear"):
-        t, res = _t(lambda: simulate(name, r, g, seed=0), repeat=3)
+        t, res = _t(lambda name=name: simulate(name, r, g, seed=0), repeat=3)
         print(f"   {name}: {t:.3f} s for {res.t[-1]:.1f} s simulated ({res.status}) (goal < 0.2 s)")
 
 

@@ -19,8 +19,8 @@ import os
 # measured 2x faster batches with a passive wait policy. A user's own setting wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import numpy as np  # noqa: E402
-from numba import njit, prange  # noqa: E402
+import numpy as np
+from numba import njit, prange
 
 _EPS = 1e-12
 
@@ -255,12 +255,10 @@ def _point_clearance(px, py, segs, circs):
         qx = wx - u * ex
         qy = wy - u * ey
         d = math.sqrt(qx * qx + qy * qy)
-        if d < best:
-            best = d
+        best = min(best, d)
     for k in range(circs.shape[0]):
         d = math.hypot(px - circs[k, 0], py - circs[k, 1]) - circs[k, 2]
-        if d < best:
-            best = d
+        best = min(best, d)
     return best
 
 
@@ -368,8 +366,7 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
                 ua = 0.0
                 wa = 0.0
                 continue
-            if d < clear_min[i]:
-                clear_min[i] = d
+            clear_min[i] = min(clear_min[i], d)
         x = nx
         y = ny
         th = nth

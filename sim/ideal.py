@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import ConfigError, check_number
 from corridornav.analysis.backend import NUMPY
 from corridornav.analysis.law import closed_loop_rhs

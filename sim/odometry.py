@@ -21,10 +21,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from corridornav.design.robot import RobotProfile
 
-__all__ = ["Odometry", "SLIP_MAX"]
+__all__ = ["SLIP_MAX", "Odometry"]
 
 #: Largest fraction of a period's travel lost in one slip.
 SLIP_MAX = 0.5

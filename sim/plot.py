@@ -10,13 +10,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import ConfigError, atomic_write_bytes
 
 from .result import BatchResult, SimResult
 from .world import Scenario, scenario_from_dict
 
-__all__ = ["plot_run", "animate_run", "plot_batch", "sonar_points", "draw_map"]
+__all__ = ["animate_run", "draw_map", "plot_batch", "plot_run", "sonar_points"]
 
 
 def _mpl():

@@ -10,10 +10,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import ConfigError, atomic_write_bytes, atomic_write_text
 
-__all__ = ["SimResult", "BatchResult", "SETTLE_BAND", "compute_metrics"]
+__all__ = ["SETTLE_BAND", "BatchResult", "SimResult", "compute_metrics"]
 
 #: Settling band ``(|x_tilde| m, |phi| rad)`` of the ``settle_time`` metric.
 SETTLE_BAND = (0.05, math.radians(5.0))
@@ -163,7 +162,7 @@ class SimResult:
         return npz, js
 
     @classmethod
-    def load(cls, path: str | Path) -> "SimResult":
+    def load(cls, path: str | Path) -> SimResult:
         """Read a run written by :meth:`save`."""
         npz, js = _paths(path)
         try:
@@ -246,7 +245,7 @@ class BatchResult:
         return npz, js
 
     @classmethod
-    def load(cls, path: str | Path) -> "BatchResult":
+    def load(cls, path: str | Path) -> BatchResult:
         npz, js = _paths(path)
         try:
             with np.load(npz, allow_pickle=False) as z:

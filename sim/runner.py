@@ -24,19 +24,18 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import ConfigError, check_number
 from corridornav.analysis.gains import GainSet
 from corridornav.design.interface import BatchController, Command, Observation, TrueStateController
 from corridornav.design.robot import RobotProfile
 
 from . import _kernels
-from .odometry import N_DRAWS, Odometry
+from .odometry import Odometry
 from .result import BatchResult, SimResult, compute_metrics
 from .sonar import SonarModel, SonarOptions
 from .world import ReferenceTracker, Scenario, load_scenario
 
-__all__ = ["SimOptions", "SonarFault", "simulate", "simulate_batch", "ControllerFactory"]
+__all__ = ["ControllerFactory", "SimOptions", "SonarFault", "simulate", "simulate_batch"]
 
 #: ``factory(gains, robot, scenario) -> BatchController``
 ControllerFactory = Callable[[GainSet, RobotProfile, Scenario], BatchController]
@@ -77,12 +76,12 @@ class SimOptions:
             raise ConfigError(f"SimOptions.n_sub: expected a positive integer, got {self.n_sub!r}")
 
     @classmethod
-    def ideal_sensors(cls, **kw: Any) -> "SimOptions":
+    def ideal_sensors(cls, **kw: Any) -> SimOptions:
         """Ideal sonar (axis range, every period, no noise/specular/loss) and perfect odometry."""
         return cls(sonar=SonarOptions.ideal(), odometry_errors=False, **kw)
 
     @classmethod
-    def ideal_kinematics(cls, **kw: Any) -> "SimOptions":
+    def ideal_kinematics(cls, **kw: Any) -> SimOptions:
         """Ideal sensors and a plant without acceleration limits: the sampled law of eq. (4) with ZOH."""
         return cls(sonar=SonarOptions.ideal(), odometry_errors=False, accel_limits=False, **kw)
 
@@ -146,7 +145,7 @@ def _make_controller(controller: Any, gains_list: list[GainSet], robot: RobotPro
                               "when the robots have different gain sets, got a controller instance")
         return controller, type(controller).__name__
     if controller is None:
-        factory: Callable[..., Any] = lambda g, r, s: TrueStateController(g, r)  # noqa: E731
+        factory: Callable[..., Any] = lambda g, r, s: TrueStateController(g, r)
         name = "TrueStateController"
     elif callable(controller):
         factory = controller

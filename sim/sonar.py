@@ -25,13 +25,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from corridornav.analysis._io import ConfigError, check_number
 from corridornav.design.robot import SonarRing
 
 from . import _kernels
 
-__all__ = ["SonarOptions", "SonarModel", "default_fire_groups"]
+__all__ = ["SonarModel", "SonarOptions", "default_fire_groups"]
 
 
 def default_fire_groups(n: int) -> tuple[tuple[int, ...], ...]:
@@ -77,7 +76,7 @@ class SonarOptions:
             raise ConfigError(f"SonarOptions.n_rays: expected a positive integer, got {self.n_rays!r}")
 
     @classmethod
-    def ideal(cls, n_rays: int = 1) -> "SonarOptions":
+    def ideal(cls, n_rays: int = 1) -> SonarOptions:
         """Perfect sensors: the axis range to the nearest surface, every period, no noise, no loss."""
         return cls(n_rays=n_rays, specular=False, multipath=False, noise=False, dropout=False, firing=False)
 

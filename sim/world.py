@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import (
     ConfigError,
     builtin_names,
@@ -31,11 +30,11 @@ from corridornav.analysis._io import (
 from corridornav.design.interface import MODES
 
 __all__ = [
-    "Scenario",
     "ReferenceTracker",
+    "Scenario",
+    "builtin_scenarios",
     "load_scenario",
     "scenario_from_dict",
-    "builtin_scenarios",
     "wrap_angle",
 ]
 

@@ -3,7 +3,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from corridornav.design import OdometryModel
 from corridornav.sim import Odometry
 from corridornav.sim.odometry import N_DRAWS, SLIP_MAX

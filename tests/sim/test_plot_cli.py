@@ -2,11 +2,11 @@ import json
 
 import numpy as np
 import pytest
+from corridornav.sim import animate_run, plot_batch, plot_run, simulate, simulate_batch
+from corridornav.sim.plot import sonar_points
 from PIL import Image
 
 from corridornav.cli import main
-from corridornav.sim import animate_run, plot_batch, plot_run, simulate, simulate_batch
-from corridornav.sim.plot import sonar_points
 
 
 def test_plot_run_writes_a_figure_with_the_sonar_reconstruction(tmp_path, pioneer, paper):

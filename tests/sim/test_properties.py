@@ -3,12 +3,11 @@
 import math
 
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from corridornav.design import load_robot
 from corridornav.sim import SonarModel, SonarOptions
 from corridornav.sim._kernels import clearances
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 ROBOT = load_robot("pioneer-2dx")
 coord = st.floats(-6, 6, allow_nan=False)

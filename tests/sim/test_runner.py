@@ -3,11 +3,17 @@ import math
 import control
 import numpy as np
 import pytest
-
 from corridornav.analysis import ConfigError, closed_loop_nlsys, sampled_step
 from corridornav.design import Command
 from corridornav.sim import (
-    BatchResult, SimOptions, SimResult, SonarFault, load_scenario, scenario_from_dict, simulate, simulate_batch,
+    BatchResult,
+    SimOptions,
+    SimResult,
+    SonarFault,
+    load_scenario,
+    scenario_from_dict,
+    simulate,
+    simulate_batch,
     simulate_ideal,
 )
 

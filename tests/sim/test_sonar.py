@@ -3,12 +3,11 @@ import math
 import numpy as np
 import pytest
 import shapely
-from shapely.geometry import LineString, Point
-
 from corridornav.analysis import ConfigError
 from corridornav.design import SonarRing
 from corridornav.sim import SonarModel, SonarOptions
 from corridornav.sim._kernels import cast_rays, sonar_ranges
+from shapely.geometry import LineString, Point
 
 
 def _shapely_first_hit(o, d, tmax, segs, circs):

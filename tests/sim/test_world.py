@@ -2,9 +2,8 @@ import math
 
 import numpy as np
 import pytest
-
 from corridornav.analysis import ConfigError
-from corridornav.sim import ReferenceTracker, Scenario, builtin_scenarios, load_scenario, scenario_from_dict
+from corridornav.sim import ReferenceTracker, builtin_scenarios, load_scenario, scenario_from_dict
 
 
 def _base(**kw):
