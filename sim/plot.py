@@ -10,13 +10,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from corridornav.analysis._io import ConfigError, atomic_write_bytes
 
 from .result import BatchResult, SimResult
 from .world import Scenario, scenario_from_dict
 
-__all__ = ["plot_run", "animate_run", "plot_batch", "sonar_points", "draw_map"]
+__all__ = ["animate_run", "draw_map", "plot_batch", "plot_run", "sonar_points"]
 
 
 def _mpl():
@@ -229,6 +228,9 @@ def animate_run(result: SimResult, path: str | os.PathLike[str], scenario: Scena
     os.close(fd)
     try:
         anim.save(tmp, writer=PillowWriter(fps=fps))
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # mkstemp creates 0600; give the file the user's usual mode
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):
