@@ -25,7 +25,8 @@ Choices (the paper leaves them open; documented in ``docs/controller.md``)
   ``x_a(k)`` and ``f_t/K``, so ``0 <= x_a <= a/K`` at every sample from rest, the bound the claim
   ``omega_bound_with_avoidance`` (``psi_max = a/K``) relies on.
 - **The sign of f_r.** ``sign(0) = 0`` would not steer round an obstacle dead ahead; the side is
-  latched when an avoidance episode starts (``x_a`` below 5 % of ``a/K``; ``sign(f_r)``, or on a tie toward the centre line,
+  latched when an avoidance episode starts (``x_a`` below 5 % of ``a/K``; ``sign(f_r)``, or on a tie
+  (``|f_r| <= 0.1 f_t``: a surface across the path seen alike left and right) toward the centre line,
   ``-sign(x_tilde)``, left if ``x_tilde = 0``; away from the wall when following one) and switched only when ``|f_r| > flip * a`` points the other way, so sonar
   noise cannot make the robot chatter between the two sides.
 """
@@ -123,6 +124,7 @@ class Avoidance:
         self.selector = ObstacleSelector(sector=float(sector), lane=float(lane))
         self.flip = float(flip)
         self.relatch = 0.05
+        self.tie = 0.1
         self._cos = np.cos(ring.poses[:, 2])
         self._sin = np.sin(ring.poses[:, 2])
         self.x_a = np.zeros(0)
@@ -147,7 +149,9 @@ class Avoidance:
         # a new episode once the previous one has died down (x_a below 5 % of its range)
         starting = (self.side == 0) | (self.x_a <= self.relatch * g.a)
         default = np.where(x_tilde > 0, -1.0, 1.0) if prefer is None else np.full(len(f_t), float(prefer))
-        side_new = np.where(np.abs(f_r) > 0, np.sign(f_r), default)
+        # nearly symmetric (|f_r| <= tie * f_t, e.g. a wall across the path seen by both front
+        # sonars): sign(f_r) is noise, take the tie-break side instead
+        side_new = np.where(np.abs(f_r) > self.tie * f_t, np.sign(f_r), default)
         strong_flip = (np.abs(f_r) > self.flip * g.a) & (np.sign(f_r) != self.side)
         active = f_t > 0
         self.side = np.where(active & (starting | strong_flip), side_new, self.side)
