@@ -69,8 +69,11 @@ def sampled_matrix(gains: Any, dt: float) -> np.ndarray:
     The plant ``x' = u_d phi, phi' = omega`` is discretised exactly (matrix exponential) and the
     feedback ``omega_n = -K z_n`` is held over the period.
     """
-    lin = linearise(gains)
-    Ap = np.array([[0.0, gains.u_d], [0.0, 0.0]])
+    return _sampled_from(linearise(gains), gains.u_d, dt)
+
+
+def _sampled_from(lin: Linearisation, u_d: float, dt: float) -> np.ndarray:
+    Ap = np.array([[0.0, u_d], [0.0, 0.0]])
     Bp = np.array([[0.0], [1.0]])
     M = np.zeros((3, 3))
     M[:2, :2], M[:2, 2:] = Ap, Bp
@@ -81,7 +84,8 @@ def sampled_matrix(gains: Any, dt: float) -> np.ndarray:
 
 def max_stable_dt(gains: Any, hi: float = 100.0) -> float:
     """Largest ``dt`` for which the linearised sampled loop has spectral radius < 1 (bisection)."""
-    rho = lambda dt: float(np.max(np.abs(np.linalg.eigvals(sampled_matrix(gains, dt)))))  # noqa: E731
+    lin = linearise(gains)  # once: the sympy linearisation does not depend on dt
+    rho = lambda dt: float(np.max(np.abs(np.linalg.eigvals(_sampled_from(lin, gains.u_d, dt)))))  # noqa: E731
     lo = 1e-6
     if rho(hi) < 1:
         return hi
@@ -104,7 +108,7 @@ def check_linearisation(gains: Any, limits: Limits) -> Claim:
               f"2 % settling ~ {lin.settling_2pct:.3g} s (slowest mode).")
     holds, margin = ok_c, float(np.min(-lin.poles.real))
     if limits.dt > 0:
-        Ad = sampled_matrix(gains, limits.dt)
+        Ad = _sampled_from(lin, gains.u_d, limits.dt)
         rho = float(np.max(np.abs(np.linalg.eigvals(Ad))))
         dtmax = max_stable_dt(gains)
         ev.update({"dt": limits.dt, "spectral_radius": rho, "max_stable_dt": dtmax,
