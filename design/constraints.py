@@ -1,0 +1,327 @@
+"""The named constraints of gain design, evaluated numerically on a gain set.
+
+Each constraint has a stable name a failure can cite (:data:`CONSTRAINT_NAMES`):
+
+- ``turn_rate``: ``k1 + k2 u_d + max|omega_p| <= omega_max`` (eq. 8 plus the avoidance allowance of eq. 11;
+  rigorous: each factor of eq. 8 is bounded symbolically, decided in exact arithmetic);
+- ``wheel_speed``: ``u_d + (k1 + k2 u_d + max|omega_p|) track/2 <= wheel_speed_max`` (a sufficient, rigorous
+  bound of ``u + |omega| track/2``; the re-check encloses the tight supremum by interval branch and bound);
+- ``forward_motion``: ``k x_op <= (1 - m) u_d`` so ``u > 0`` on the operating set ``|x_tilde| <= x_op``;
+- ``sonar_validity``: ``sqrt(2 V(x0)) <= validity_angle`` for every initial state of the envelope (V of eq. 5
+  is non-increasing, so ``|phi(t)| <= sqrt(2 V(x0))`` for all time);
+- ``wall_contact``: ``V(x0) <= G(clearance)``: the certified sublevel set through the envelope stays off the walls;
+- ``sampled_data``: the linearised loop sampled at the robot's ``dt`` (zero-order hold) has spectral radius
+  ``rho <= 1 - m``;
+- ``no_chatter``: ``|omega(n+1) - omega(n)| <= alpha_max dt`` between control periods, over a dense grid of the
+  invariant set ``{V <= V(x0)}`` (sampled evidence; the robot cannot follow faster command changes).
+
+The design point is described by :class:`DesignSpec` (robot + task resolved to numbers).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from corridornav.analysis import law
+from corridornav.analysis.backend import NUMPY
+from corridornav.analysis.gains import GainSet, load_gains
+
+from .robot import RobotProfile
+from .task import Margins, Task
+
+__all__ = [
+    "CONSTRAINT_NAMES",
+    "ConstraintValue",
+    "DesignSpec",
+    "resolve_spec",
+    "avoidance_constants",
+    "sampled_trace_det",
+    "spectral_radius",
+    "evaluate_constraints",
+    "simulate_sampled",
+    "settling_time",
+    "chatter_sup",
+]
+
+CONSTRAINT_NAMES = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity", "wall_contact", "sampled_data",
+                    "no_chatter")
+
+
+@dataclass(frozen=True)
+class ConstraintValue:
+    """One named constraint ``value <= limit`` evaluated on a gain set.
+
+    Attributes
+    ----------
+    name : str
+        One of :data:`CONSTRAINT_NAMES`.
+    value, limit : float
+        The constrained quantity and its limit, in ``unit``.
+    margin : float
+        ``limit - value`` (positive: inside the limit).
+    required : float
+        The margin the task requires.
+    unit : str
+    method : str
+        How ``value`` was obtained (keys of :data:`corridornav.analysis.METHODS`).
+    detail : str
+    """
+
+    name: str
+    value: float
+    limit: float
+    margin: float
+    required: float
+    unit: str
+    method: str
+    detail: str = ""
+
+    @property
+    def holds(self) -> bool:
+        """Whether the required margin is met (1e-9 relative slack for round-off)."""
+        return bool(self.margin >= self.required - 1e-9 * max(1.0, abs(self.limit)))
+
+    @property
+    def active(self) -> bool:
+        """Whether the constraint binds: less than 5 % of its limit (or 1e-3 absolute) beyond the required margin."""
+        return bool(self.margin - self.required <= max(0.05 * abs(self.limit), 1e-3))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON/TOML-ready form."""
+        return {"value": float(self.value), "limit": float(self.limit), "margin": float(self.margin),
+                "required_margin": float(self.required), "unit": self.unit, "holds": self.holds, "active": self.active,
+                "method": self.method}
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """A robot and a task resolved to the numbers the tuners need (SI units, radians).
+
+    Attributes
+    ----------
+    robot, task : RobotProfile, Task
+    u_d : float, m/s
+        The cruise speed (the task's, or the one being tried when it is maximised).
+    x0, phi0 : float
+        Initial-error envelope ``|x_tilde| <= x0``, ``|phi| <= phi0``.
+    clearance, x_op : float, m
+        Wall clearance and operating half-width (the same: the robot lives in the corridor).
+    omega_max, wheel_speed_max, track_width, validity_angle, dt, alpha_max : float
+        The robot's limits.
+    avoidance : dict
+        Avoidance constants of the tuned set (eq. 11-15), scaled to the task's allowance.
+    omega_p_max : float, rad/s
+        Rigorous ``max|omega_p|`` of those constants.
+    margins : Margins
+    worst_states : tuple of (float, float)
+        The envelope's worst initial states (corners, reduced by the symmetry ``(x, phi) -> (-x, -phi)``).
+    """
+
+    robot: RobotProfile
+    task: Task
+    u_d: float
+    x0: float
+    phi0: float
+    clearance: float
+    x_op: float
+    omega_max: float
+    wheel_speed_max: float
+    track_width: float
+    validity_angle: float
+    dt: float
+    alpha_max: float
+    avoidance: dict[str, float]
+    omega_p_max: float
+    margins: Margins
+    worst_states: tuple[tuple[float, float], ...] = field(default=())
+
+    @property
+    def chatter_bound(self) -> float:
+        """``alpha_max dt`` (rad/s): the largest command change the robot can follow in one period."""
+        return self.alpha_max * self.dt
+
+    @property
+    def band(self) -> tuple[float, float]:
+        """Settling band ``(|x_tilde|, |phi|)``: ``settle_tol`` of the envelope's x and of the validity angle."""
+        tol = self.task.settle_tol
+        return tol * (self.x0 if self.x0 > 0 else self.clearance), tol * self.validity_angle
+
+    def limits(self):
+        """The analysis :class:`~corridornav.analysis.limits.Limits` of this design."""
+        return self.task.limits(self.robot)
+
+
+def avoidance_constants(allowance: float) -> tuple[dict[str, float], float]:
+    """The paper's avoidance constants (``gains/paper.toml``), with ``k_psi`` and ``gamma`` scaled so that
+    ``max|omega_p| <= allowance`` (rad/s). Returns ``(constants, rigorous max|omega_p|)``.
+
+    ``omega_p = k_psi psi + gamma sin psi cos psi`` is linear in ``(k_psi, gamma)``, so scaling both by
+    ``s`` scales its maximum by ``s``; the maximum is enclosed in arb (:func:`~corridornav.analysis.bounds.avoidance_sup`).
+    """
+    from corridornav.analysis.bounds import avoidance_sup
+
+    p = load_gains("paper")
+    base = {k: float(getattr(p, k)) for k in ("k_psi", "gamma", "B", "K", "a", "d_min", "d_max")}
+    wp = avoidance_sup(p).upper
+    if allowance <= 0:
+        base.update(k_psi=0.0, gamma=0.0, a=0.0)
+        return base, 0.0
+    s = min(1.0, allowance / wp) * (1 - 1e-9)
+    base.update(k_psi=base["k_psi"] * s, gamma=base["gamma"] * s)
+    g = p.replace(k_psi=base["k_psi"], gamma=base["gamma"])
+    return base, float(avoidance_sup(g).upper)
+
+
+def resolve_spec(robot: RobotProfile, task: Task, u_d: float | None = None) -> DesignSpec:
+    """Resolve ``robot`` and ``task`` to a :class:`DesignSpec` (``u_d`` overrides the task's)."""
+    if not isinstance(robot, RobotProfile):
+        raise TypeError(f"robot: expected a RobotProfile, got {type(robot).__name__}")
+    if not isinstance(task, Task):
+        raise TypeError(f"task: expected a Task, got {type(task).__name__}")
+    ud = u_d if u_d is not None else task.u_d
+    if ud is None:
+        ud = task.u_d_max if task.u_d_max is not None else robot.wheel_speed_max
+    x0, phi0 = task.envelope(robot)
+    clear = task.clearance(robot)
+    avoid, wp = avoidance_constants(task.avoidance_allowance)
+    worst = [(x0, phi0)]
+    if phi0 > 0:
+        worst += [(x0, -phi0)] if x0 > 0 else []
+    if x0 == 0 and phi0 == 0:
+        raise ValueError("Task envelope: expected a non-empty initial-error envelope (envelope_x or envelope_phi_deg > 0), got 0 and 0")
+    return DesignSpec(robot=robot, task=task, u_d=float(ud), x0=x0, phi0=phi0, clearance=clear, x_op=clear,
+                      omega_max=robot.omega_max, wheel_speed_max=robot.wheel_speed_max, track_width=robot.track_width,
+                      validity_angle=robot.sonar.validity_angle, dt=robot.dt, alpha_max=robot.alpha_max,
+                      avoidance=avoid, omega_p_max=wp, margins=task.margins, worst_states=tuple(worst))
+
+
+def sampled_trace_det(k1: Any, k2: Any, a1: Any, a2: Any, u_d: Any, dt: float) -> tuple[Any, Any]:
+    """Trace and determinant of the linearised loop sampled with zero-order hold, in closed form.
+
+    Linearised law ``omega = -(k1/a1) phi - (k2 u_d/a2) x``; plant ``x' = u_d phi, phi' = omega`` held over
+    ``dt``: ``A_d = [[1 - u_d^2 dt^2 b/2, u_d dt - u_d dt^2 a/2], [-u_d dt b, 1 - dt a]]`` with ``a = k1/a1``,
+    ``b = k2/a2``, so ``tr = 2 - a dt - b u_d^2 dt^2/2`` and ``det = 1 - a dt + b u_d^2 dt^2/2`` (both affine
+    in the linear gains, which is what makes the sampled-data constraint linear in the convex slices).
+    Works for floats, numpy arrays and CasADi expressions.
+    """
+    a = k1 / a1
+    b = k2 / a2
+    return 2 - a * dt - b * u_d**2 * dt**2 / 2, 1 - a * dt + b * u_d**2 * dt**2 / 2
+
+
+def spectral_radius(tr: Any, det: Any) -> np.ndarray:
+    """Spectral radius of 2x2 matrices from trace and determinant (vectorised)."""
+    tr, det = np.asarray(tr, float), np.asarray(det, float)
+    disc = tr**2 / 4 - det
+    real = np.maximum(np.abs(tr / 2 + np.sqrt(np.maximum(disc, 0))), np.abs(tr / 2 - np.sqrt(np.maximum(disc, 0))))
+    cplx = np.sqrt(np.maximum(det, 0))
+    return np.where(disc >= 0, real, cplx)
+
+
+def _ns(g: Any) -> Any:
+    return g if hasattr(g, "k1") else SimpleNamespace(**g)
+
+
+def simulate_sampled(gains: Any, z0: tuple[float, float] | np.ndarray, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sampled closed loop (:func:`~corridornav.analysis.law.sampled_step`) from ``z0``.
+
+    ``gains`` may hold arrays (a batch of gain sets, shape (B,)); ``z0`` broadcasts against them.
+
+    Returns
+    -------
+    x, phi, omega : ndarray, shape (steps + 1, ...) (m, rad, rad/s)
+    """
+    g = _ns(gains)
+    x = np.asarray(z0[0], float) + 0 * np.asarray(g.k1, float)
+    p = np.asarray(z0[1], float) + 0 * np.asarray(g.k1, float)
+    X, P, W = [x], [p], []
+    for _ in range(steps):
+        W.append(law.law(x, p, g, NUMPY)[1])
+        x, p = law.sampled_step(x, p, g, dt, NUMPY)
+        X.append(x)
+        P.append(p)
+    W.append(law.law(x, p, g, NUMPY)[1])
+    return np.array(X), np.array(P), np.array(W)
+
+
+def settling_time(gains: Any, z0: tuple[float, float], dt: float, band: tuple[float, float], horizon: float) -> np.ndarray:
+    """2 % (``band``) settling time of the sampled nonlinear loop from ``z0`` (s; ``inf`` if not settled by ``horizon``).
+
+    The settling time is the first sample time after which ``|x_tilde| <= band[0]`` and ``|phi| <= band[1]``
+    hold at every later sample of the horizon.
+    """
+    steps = int(math.ceil(horizon / dt))
+    X, P, _ = simulate_sampled(gains, z0, dt, steps)
+    out = (np.abs(X) > band[0]) | (np.abs(P) > band[1])
+    last = np.where(out.any(axis=0), steps - np.argmax(out[::-1], axis=0) + 1, 0)  # one past the last sample outside
+    ts = last * dt
+    return np.where(out[-1], np.inf, ts)
+
+
+def chatter_sup(gains: Any, spec: DesignSpec, n: int = 161) -> tuple[float, tuple[float, float]]:
+    """Largest ``|omega(F(z)) - omega(z)|`` over a dense grid of ``{V <= V(x0, phi0)}`` (sampled, not rigorous).
+
+    Returns the value (rad/s) and the worst state.
+    """
+    g = _ns(gains)
+    v_env = float(law.lyapunov(spec.x0, spec.phi0, g, NUMPY))
+    phi_ext = math.sqrt(2 * v_env)
+    from corridornav.analysis.region import x_extent
+
+    x_ext = x_extent(g, v_env)
+    xs = np.linspace(-x_ext, x_ext, n)
+    ps = np.linspace(-phi_ext, phi_ext, n)
+    X, P = np.meshgrid(xs, ps)
+    inside = np.asarray(law.lyapunov(X, P, g, NUMPY)) <= v_env * (1 + 1e-12)
+    X, P = X[inside], P[inside]
+    w0 = law.law(X, P, g, NUMPY)[1]
+    x1, p1 = law.sampled_step(X, P, g, spec.dt, NUMPY)
+    w1 = law.law(x1, p1, g, NUMPY)[1]
+    d = np.abs(np.asarray(w1) - np.asarray(w0))
+    i = int(np.argmax(d))
+    return float(d[i]), (float(X[i]), float(P[i]))
+
+
+def evaluate_constraints(gains: GainSet, spec: DesignSpec) -> dict[str, ConstraintValue]:
+    """Every named constraint of :data:`CONSTRAINT_NAMES` on ``gains`` (numeric; see the module docstring)."""
+    g, m = gains, spec.margins
+    wp = spec.omega_p_max
+    tot = g.k1 + g.k2 * g.u_d + wp
+    out: dict[str, ConstraintValue] = {}
+    out["turn_rate"] = ConstraintValue(
+        "turn_rate", tot, spec.omega_max, spec.omega_max - tot, m.turn_rate, "rad/s", "exact-arithmetic",
+        f"k1 + k2 u_d + max|omega_p| = {g.k1:.4g} + {g.k2:.4g}*{g.u_d:.4g} + {wp:.4g} = {tot:.4g} rad/s")
+    ws = g.u_d + tot * spec.track_width / 2
+    out["wheel_speed"] = ConstraintValue(
+        "wheel_speed", ws, spec.wheel_speed_max, spec.wheel_speed_max - ws, m.wheel_speed, "m/s", "exact-arithmetic",
+        f"u_d + (k1 + k2 u_d + max|omega_p|) track/2 = {ws:.4g} m/s (sufficient bound of u + |omega| track/2)")
+    fm = g.k * spec.x_op
+    out["forward_motion"] = ConstraintValue(
+        "forward_motion", fm, g.u_d, g.u_d - fm, m.forward_motion * g.u_d, "m/s", "exact-arithmetic",
+        f"k x_op = {g.k:.4g}*{spec.x_op:.4g} = {fm:.4g} m/s against u_d = {g.u_d:.4g} m/s")
+    v_env = float(law.lyapunov(spec.x0, spec.phi0, g, NUMPY))
+    ph = math.sqrt(2 * v_env)
+    out["sonar_validity"] = ConstraintValue(
+        "sonar_validity", ph, spec.validity_angle, spec.validity_angle - ph, m.sonar_validity, "rad", "numeric",
+        f"sqrt(2 V(x0, phi0)) = {math.degrees(ph):.3f} deg against {math.degrees(spec.validity_angle):.3f} deg")
+    g_clear = float(law.lyapunov_integral(spec.clearance, g, NUMPY))
+    out["wall_contact"] = ConstraintValue(
+        "wall_contact", v_env, g_clear, g_clear - v_env, 0.0, "1 (level of V)", "numeric",
+        f"V(x0, phi0) = {v_env:.5g} against G(clearance) = {g_clear:.5g}"
+        + (" (tight by the task: the envelope starts at the wall with phi = 0)" if spec.phi0 == 0 and spec.x0 >= spec.clearance else ""))
+    tr, det = sampled_trace_det(g.k1, g.k2, g.a1, g.a2, g.u_d, spec.dt)
+    rho = float(spectral_radius(tr, det))
+    out["sampled_data"] = ConstraintValue(
+        "sampled_data", rho, 1.0, 1.0 - rho, m.spectral_radius, "1", "numeric",
+        f"spectral radius of the linearised loop sampled at dt = {spec.dt:g} s: {rho:.6f}")
+    dw, worst = chatter_sup(g, spec)
+    out["no_chatter"] = ConstraintValue(
+        "no_chatter", dw, spec.chatter_bound, spec.chatter_bound - dw, m.chatter * spec.chatter_bound, "rad/s", "sampled",
+        f"max |omega(n+1) - omega(n)| = {dw:.4g} rad/s over a 161x161 grid of {{V <= V(x0)}} (worst at x = {worst[0]:.3g} m, "
+        f"phi = {worst[1]:.3g} rad) against alpha_max dt = {spec.chatter_bound:.4g} rad/s")
+    return out

@@ -1,0 +1,285 @@
+"""The task a gain set is designed for: corridor or wall, cruise speed, initial-error envelope, margins.
+
+A :class:`Task` is what a user writes in TOML (``corridornav tune --task task.toml``); with a
+:class:`~corridornav.design.robot.RobotProfile` it fixes every limit the tuner must respect
+(:mod:`corridornav.design.constraints`).
+
+Example TOML (every key optional; the values shown are the defaults of the paper's corridor)::
+
+    name = "paper-corridor"
+    corridor_width = 1.40        # m  (or: wall_distance = 0.50, m, for wall following)
+    u_d = 0.3                    # m/s; "max" to maximise it (up to u_d_max)
+    envelope_x = 0.45            # m, largest initial |x_tilde| (default: the wall clearance)
+    envelope_phi_deg = 0.0       # deg, largest initial |phi|
+    avoidance_allowance = 0.30   # rad/s of turn rate reserved for obstacle avoidance (eq. 11)
+
+    [margins]
+    turn_rate = 0.02             # rad/s below omega_max
+    wheel_speed = 0.02           # m/s below the wheel limit
+    forward_motion = 0.10        # fraction: k |x_tilde| <= (1 - 0.10) u_d on the operating set
+    sonar_validity_deg = 0.5     # deg below the validity angle
+    spectral_radius = 0.01       # rho(A_d) <= 1 - 0.01 at the robot's dt
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from corridornav.analysis._io import ConfigError, builtin_names, check_keys, check_number, read_toml, resolve_source
+
+from .robot import RobotProfile
+
+__all__ = ["Task", "Margins", "load_task", "task_from_dict", "builtin_tasks"]
+
+
+@dataclass(frozen=True)
+class Margins:
+    """How far inside each limit the design must stay (SI units, radians).
+
+    Parameters
+    ----------
+    turn_rate : float, rad/s
+        ``k1 + k2 u_d + max|omega_p| <= omega_max - turn_rate``.
+    wheel_speed : float, m/s
+        ``sup (u + |omega + omega_p| track/2) <= wheel_speed_max - wheel_speed``.
+    forward_motion : float
+        Fraction: ``k x_op <= (1 - forward_motion) u_d`` (so ``u >= forward_motion u_d cos(phi)``).
+    sonar_validity : float, rad
+        ``sqrt(2 V(x0)) <= validity_angle - sonar_validity`` over the envelope.
+    spectral_radius : float
+        ``rho(A_d) <= 1 - spectral_radius`` for the linearised loop sampled at the robot's dt.
+    chatter : float
+        Fraction of the bound ``alpha_max dt`` kept free: ``|w(n+1) - w(n)| <= (1 - chatter) alpha_max dt``.
+    """
+
+    turn_rate: float = 0.02
+    wheel_speed: float = 0.02
+    forward_motion: float = 0.10
+    sonar_validity: float = math.radians(0.5)
+    spectral_radius: float = 0.01
+    chatter: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_number(self.turn_rate, "Margins.turn_rate", unit="rad/s", nonnegative=True)
+        check_number(self.wheel_speed, "Margins.wheel_speed", unit="m/s", nonnegative=True)
+        check_number(self.sonar_validity, "Margins.sonar_validity", unit="rad", nonnegative=True)
+        for f in ("forward_motion", "spectral_radius", "chatter"):
+            v = check_number(getattr(self, f), f"Margins.{f}", nonnegative=True)
+            if v >= 1:
+                raise ConfigError(f"Margins.{f}: expected a fraction in [0, 1), got {v!r}")
+
+
+@dataclass(frozen=True)
+class Task:
+    """Corridor navigation (``corridor_width``) or wall following (``wall_distance``) with a robot.
+
+    Parameters
+    ----------
+    name : str
+        Identity (recorded in the gain set's provenance).
+    corridor_width : float or None, m
+        Width of the corridor; the desired line is its centre.
+    wall_distance : float or None, m
+        Desired distance to the followed wall (exactly one of ``corridor_width``, ``wall_distance``).
+    u_d : float or None, m/s
+        Cruise speed of eq. (9); ``None`` means "maximise it" up to ``u_d_max``.
+    u_d_max : float or None, m/s
+        Upper bound when ``u_d`` is maximised (default: the robot's wheel-speed limit).
+    envelope_x : float or None, m
+        Largest initial ``|x_tilde|`` the design must handle (default: the wall clearance).
+    envelope_phi : float, rad
+        Largest initial ``|phi|``.
+    avoidance_allowance : float, rad/s
+        Turn rate reserved for the avoidance term of eq. (11); the avoidance constants of the tuned
+        set are scaled so that ``max|omega_p| <= avoidance_allowance``.
+    settle_tol : float
+        Band of the settling time: ``|x_tilde| <= settle_tol envelope_x`` and
+        ``|phi| <= settle_tol validity_angle``.
+    horizon : float, s
+        Horizon of the shooting problem and of the settling simulation.
+    margins : Margins
+    description : str
+    """
+
+    name: str = "custom"
+    corridor_width: float | None = 1.40
+    wall_distance: float | None = None
+    u_d: float | None = 0.3
+    u_d_max: float | None = None
+    envelope_x: float | None = None
+    envelope_phi: float = 0.0
+    avoidance_allowance: float = 0.30
+    settle_tol: float = 0.02
+    horizon: float = 40.0
+    margins: Margins = field(default_factory=Margins)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.corridor_width is None) == (self.wall_distance is None):
+            raise ConfigError(
+                "Task: expected exactly one of corridor_width (m) and wall_distance (m), got "
+                f"corridor_width={self.corridor_width!r}, wall_distance={self.wall_distance!r}"
+            )
+        if self.corridor_width is not None:
+            check_number(self.corridor_width, "Task.corridor_width", unit="m", positive=True)
+        if self.wall_distance is not None:
+            check_number(self.wall_distance, "Task.wall_distance", unit="m", positive=True)
+        if self.u_d is not None:
+            check_number(self.u_d, "Task.u_d", unit="m/s", positive=True)
+        if self.u_d_max is not None:
+            check_number(self.u_d_max, "Task.u_d_max", unit="m/s", positive=True)
+        if self.envelope_x is not None:
+            check_number(self.envelope_x, "Task.envelope_x", unit="m", nonnegative=True)
+        check_number(self.envelope_phi, "Task.envelope_phi", unit="rad", nonnegative=True)
+        if self.envelope_phi >= math.pi / 2:
+            raise ConfigError(f"Task.envelope_phi: expected less than pi/2 rad (90 deg), got {self.envelope_phi!r}")
+        check_number(self.avoidance_allowance, "Task.avoidance_allowance", unit="rad/s", nonnegative=True)
+        tol = check_number(self.settle_tol, "Task.settle_tol", positive=True)
+        if tol >= 1:
+            raise ConfigError(f"Task.settle_tol: expected a fraction in (0, 1), got {tol!r}")
+        check_number(self.horizon, "Task.horizon", unit="s", positive=True)
+        if not isinstance(self.margins, Margins):
+            raise ConfigError(f"Task.margins: expected a Margins, got {type(self.margins).__name__}")
+
+    @property
+    def maximise_speed(self) -> bool:
+        """Whether ``u_d`` is a design variable."""
+        return self.u_d is None
+
+    def clearance(self, robot: RobotProfile) -> float:
+        """Largest ``|x_tilde|`` before the footprint touches a wall (m)."""
+        if self.corridor_width is not None:
+            return robot.clearance(self.corridor_width)
+        c = float(self.wall_distance) - robot.footprint_radius  # type: ignore[arg-type]
+        if c <= 0:
+            raise ConfigError(
+                f"Task.wall_distance: expected more than the robot's footprint radius {robot.footprint_radius} m, "
+                f"got {self.wall_distance}"
+            )
+        return c
+
+    def envelope(self, robot: RobotProfile) -> tuple[float, float]:
+        """``(x0, phi0)``: the initial-error box ``|x_tilde| <= x0, |phi| <= phi0`` (m, rad)."""
+        clear = self.clearance(robot)
+        x0 = clear if self.envelope_x is None else float(self.envelope_x)
+        if x0 > clear * (1 + 1e-12):
+            raise ConfigError(
+                f"Task.envelope_x: expected at most the wall clearance {clear:.4g} m of robot {robot.name!r}, got {x0}"
+            )
+        return min(x0, clear), float(self.envelope_phi)
+
+    def limits(self, robot: RobotProfile):
+        """The :class:`~corridornav.analysis.limits.Limits` of ``robot`` in this task."""
+        from corridornav.analysis.limits import Limits
+
+        return Limits(omega_max=robot.omega_max, wheel_speed_max=robot.wheel_speed_max, track_width=robot.track_width,
+                      validity_angle=robot.sonar.validity_angle, clearance=self.clearance(robot), dt=robot.dt)
+
+    def replace(self, **changes: Any) -> "Task":
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML structure (SI units; angles in degrees where the key says so)."""
+        d: dict[str, Any] = {"name": self.name}
+        if self.description:
+            d["description"] = self.description
+        if self.corridor_width is not None:
+            d["corridor_width"] = self.corridor_width
+        else:
+            d["wall_distance"] = self.wall_distance
+        d["u_d"] = self.u_d if self.u_d is not None else "max"
+        if self.u_d_max is not None:
+            d["u_d_max"] = self.u_d_max
+        if self.envelope_x is not None:
+            d["envelope_x"] = self.envelope_x
+        d["envelope_phi_deg"] = math.degrees(self.envelope_phi)
+        d["avoidance_allowance"] = self.avoidance_allowance
+        d["settle_tol"] = self.settle_tol
+        d["horizon"] = self.horizon
+        m = self.margins
+        d["margins"] = {"turn_rate": m.turn_rate, "wheel_speed": m.wheel_speed, "forward_motion": m.forward_motion,
+                        "sonar_validity_deg": math.degrees(m.sonar_validity), "spectral_radius": m.spectral_radius,
+                        "chatter": m.chatter}
+        return d
+
+
+_TOP = ("name", "description", "corridor_width", "wall_distance", "u_d", "u_d_max", "envelope_x", "envelope_phi_deg",
+        "avoidance_allowance", "settle_tol", "horizon", "margins")
+_MARGINS = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity_deg", "spectral_radius", "chatter")
+
+
+def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
+    """Build a :class:`Task` from the TOML structure, validating every key.
+
+    Raises
+    ------
+    ConfigError
+        Unknown keys, non-numeric or out-of-range values, both or neither of corridor_width / wall_distance.
+    """
+    check_keys(data, _TOP, "task")
+    kw: dict[str, Any] = {}
+    for key in ("name", "description"):
+        if key in data:
+            if not isinstance(data[key], str):
+                raise ConfigError(f"task.{key}: expected a string, got {data[key]!r}")
+            kw[key] = data[key]
+    kw.setdefault("name", os.path.splitext(os.path.basename(origin))[0] or "custom")
+    if "wall_distance" in data:
+        kw["wall_distance"] = check_number(data["wall_distance"], "task.wall_distance", unit="m", positive=True)
+        kw["corridor_width"] = None
+        if "corridor_width" in data:
+            raise ConfigError("task.corridor_width: expected either corridor_width or wall_distance, got both")
+    elif "corridor_width" in data:
+        kw["corridor_width"] = check_number(data["corridor_width"], "task.corridor_width", unit="m", positive=True)
+    if "u_d" in data:
+        if data["u_d"] == "max":
+            kw["u_d"] = None
+        else:
+            if isinstance(data["u_d"], str):
+                raise ConfigError(f"task.u_d: expected a positive number in m/s or \"max\", got {data['u_d']!r}")
+            kw["u_d"] = check_number(data["u_d"], "task.u_d", unit="m/s", positive=True)
+    for key, unit in (("u_d_max", "m/s"), ("horizon", "s")):
+        if key in data:
+            kw[key] = check_number(data[key], f"task.{key}", unit=unit, positive=True)
+    for key, unit in (("envelope_x", "m"), ("avoidance_allowance", "rad/s")):
+        if key in data:
+            kw[key] = check_number(data[key], f"task.{key}", unit=unit, nonnegative=True)
+    if "envelope_phi_deg" in data:
+        kw["envelope_phi"] = math.radians(check_number(data["envelope_phi_deg"], "task.envelope_phi_deg", unit="deg",
+                                                       nonnegative=True))
+    if "settle_tol" in data:
+        kw["settle_tol"] = check_number(data["settle_tol"], "task.settle_tol", positive=True)
+    if "margins" in data:
+        m = data["margins"]
+        if not isinstance(m, dict):
+            raise ConfigError(f"task.margins: expected a table, got {m!r}")
+        check_keys(m, _MARGINS, "task.margins")
+        mk: dict[str, float] = {}
+        for key in _MARGINS:
+            if key in m:
+                v = check_number(m[key], f"task.margins.{key}", nonnegative=True)
+                mk["sonar_validity" if key == "sonar_validity_deg" else key] = math.radians(v) if key == "sonar_validity_deg" else v
+        kw["margins"] = Margins(**mk)
+    return Task(**kw)
+
+
+def load_task(name_or_path: str | os.PathLike[str]) -> Task:
+    """Load a task by built-in name (see :func:`builtin_tasks`) or from a TOML file.
+
+    Examples
+    --------
+    >>> t = load_task("paper-corridor")
+    >>> t.corridor_width, t.u_d
+    (1.4, 0.3)
+    """
+    text, origin = resolve_source(name_or_path, "corridornav.design", "data/tasks", "task")
+    return task_from_dict(read_toml(text, origin, "task"), origin)
+
+
+def builtin_tasks() -> list[str]:
+    """Names of the built-in tasks."""
+    return builtin_names("corridornav.design", "data/tasks")

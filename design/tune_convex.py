@@ -1,0 +1,229 @@
+"""The convex core of gain design (cvxpy): for fixed ``(a1, a2)`` the best linearised decay rate.
+
+Linearised at the origin the loop is ``x' = u_d phi``, ``phi' = -a phi - b u_d x`` with the linear gains
+``a = k1/a1`` (1/s) and ``b = k2/a2``: ``s^2 + a s + b u_d^2``. For fixed ``(a1, a2)``
+
+- the turn-rate and wheel-speed limits are linear in ``(k1, k2) = (a1 a, a2 b)``;
+- the sonar-validity limit ``k2 G1(a2) <= c_s`` (``G1 = x0 - a2 ln(1 + x0/a2)``, ``c_s = (validity - margin)^2/2
+  - phi0^2/2``) and the wall-contact limit are linear in ``b``;
+- the sampled-data limit ``rho(A_d) <= r`` is, by the Jury test, three linear inequalities in ``(a, b)``
+  (``tr`` and ``det`` of ``A_d`` are affine, :func:`~corridornav.design.constraints.sampled_trace_det`);
+- a decay rate ``sigma`` needs ``a >= 2 sigma`` and ``b u_d^2 >= sigma (a - sigma) >= sigma^2``; as every other
+  limit only bounds ``a`` and ``b`` from above, the critically / under-damped designs ``a = 2 sigma``,
+  ``a^2 <= 4 b u_d^2`` lose nothing, so the best decay of the slice is the second-order cone program
+  ``max a/2  s.t.  a^2 <= 4 u_d^2 b`` and the linear limits (exact while the Jury limits are inactive).
+
+The problem is built once with ``cp.Parameter`` s (DPP) and re-solved over a grid of ``(a1, a2)``. Each
+optimum is re-checked numerically: the poles of the linearisation, and a Lyapunov matrix ``P`` for the
+shifted matrix ``A + sigma' I`` (``sigma' = 0.999 sigma``) solved by scipy and checked positive definite.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from .constraints import DesignSpec
+
+__all__ = ["SliceResult", "ConvexSlices", "slice_closed_form", "elastic_diagnosis"]
+
+
+@dataclass(frozen=True)
+class SliceResult:
+    """Optimum of one convex slice.
+
+    Attributes
+    ----------
+    a1, a2 : float
+        The slice.
+    status : str
+        cvxpy status (``"optimal"`` or the failure status).
+    k1, k2 : float
+        Optimal gains (nan if not optimal).
+    decay : float, 1/s
+        Linearised decay rate ``a/2``.
+    lyapunov_ok : bool
+        Whether the numeric re-check (poles and P > 0) confirmed the decay.
+    binding : tuple of str
+        Constraints with a dual value above 1e-6.
+    """
+
+    a1: float
+    a2: float
+    status: str
+    k1: float = math.nan
+    k2: float = math.nan
+    decay: float = math.nan
+    lyapunov_ok: bool = False
+    binding: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "optimal" and self.lyapunov_ok
+
+
+def _g1(a2: float, x0: float) -> float:
+    """``G(x0)/k2 = x0 - a2 ln(1 + x0/a2)`` (closed form of the integral term of V, eq. 5)."""
+    return x0 - a2 * math.log1p(x0 / a2)
+
+
+def turn_budget(spec: DesignSpec) -> dict[str, float]:
+    """Upper bounds on ``k1 + k2 u_d`` from the turn-rate and the wheel-speed limits (rad/s)."""
+    m = spec.margins
+    w_turn = spec.omega_max - m.turn_rate - spec.omega_p_max
+    w_wheel = (spec.wheel_speed_max - m.wheel_speed - spec.u_d) / (spec.track_width / 2) - spec.omega_p_max
+    return {"turn_rate": w_turn, "wheel_speed": w_wheel}
+
+
+def sonar_level(spec: DesignSpec) -> float:
+    """``c_s = (validity - margin)^2/2 - phi0^2/2``: what the envelope may spend on the x-term of V."""
+    th = spec.validity_angle - spec.margins.sonar_validity
+    return (th * th - spec.phi0**2) / 2 if th > 0 else -spec.phi0**2 / 2 - 1.0
+
+
+def slice_closed_form(spec: DesignSpec, a1: float, a2: float) -> float:
+    """Best linearised decay rate of the slice in closed form, ignoring the Jury (sampled) limits (1/s).
+
+    ``min(u_d sqrt(b_s), a*/2)`` with ``b_s = c_s/(a2 G1(a2))`` (sonar) and ``a*`` the root of
+    ``a1 a + a2 a^2/(4 u_d) = W`` (turn rate on the critically damped line ``b = a^2/(4 u_d^2)``).
+    Valid for ``phi0 = 0`` (no wall-contact lower bound on ``b``).
+    """
+    w = min(turn_budget(spec).values())
+    u = spec.u_d
+    bs = sonar_level(spec) / (a2 * _g1(a2, spec.x0))
+    a_star = 2 * u * (-a1 + math.sqrt(a1 * a1 + a2 * w / u)) / a2
+    return min(u * math.sqrt(bs), a_star / 2)
+
+
+class ConvexSlices:
+    """The DPP problem of one design, built once and re-solved per ``(a1, a2)``.
+
+    Parameters
+    ----------
+    spec : DesignSpec
+    solver : str
+        cvxpy solver (default Clarabel).
+    """
+
+    def __init__(self, spec: DesignSpec, solver: str = "CLARABEL") -> None:
+        import cvxpy as cp
+
+        self.spec, self.solver = spec, solver
+        u, dt = spec.u_d, spec.dt
+        r = 1.0 - spec.margins.spectral_radius
+        self.a = cp.Variable(name="a", nonneg=True)  # k1/a1, 1/s
+        self.b = cp.Variable(name="b", nonneg=True)  # k2/a2
+        self.p_a1 = cp.Parameter(name="a1", pos=True)
+        self.p_a2 = cp.Parameter(name="a2", pos=True)
+        self.p_g = cp.Parameter(name="a2_G1", pos=True)  # a2 G1(a2): k2 G1 = b a2 G1
+        self.p_h = cp.Parameter(name="a2_dG", nonneg=True)  # a2 (G1(clearance) - G1(x0))
+        budget = turn_budget(spec)
+        cs = sonar_level(spec)
+        tr = 2 - self.a * dt - self.b * u**2 * dt**2 / 2
+        det = 1 - self.a * dt + self.b * u**2 * dt**2 / 2
+        self.named = {
+            "turn_rate": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["turn_rate"],
+            "wheel_speed": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["wheel_speed"],
+            "sonar_validity": self.p_g * self.b <= cs,
+            "wall_contact": self.p_h * self.b >= spec.phi0**2 / 2,
+            "sampled_data_det": det <= r * r,
+            "sampled_data_tr+": tr <= r + det / r,
+            "sampled_data_tr-": -tr <= r + det / r,
+            "damping": cp.square(self.a) <= 4 * u**2 * self.b,
+        }
+        self.problem = cp.Problem(cp.Maximize(self.a), list(self.named.values()))
+        if not self.problem.is_dcp(dpp=True):  # pragma: no cover - a construction error, not user input
+            raise RuntimeError("ConvexSlices: the slice problem is not DPP")
+        self.solve_seconds = 0.0
+        self.solves = 0
+
+    def solve(self, a1: float, a2: float) -> SliceResult:
+        """Optimum of the slice ``(a1, a2)``; never raises on solver failure (see ``status``)."""
+        import cvxpy as cp
+
+        sp = self.spec
+        self.p_a1.value, self.p_a2.value = float(a1), float(a2)
+        self.p_g.value = float(a2 * _g1(a2, sp.x0))
+        self.p_h.value = float(a2 * max(_g1(a2, sp.clearance) - _g1(a2, sp.x0), 0.0))
+        t0 = time.perf_counter()
+        try:
+            self.problem.solve(solver=self.solver)
+            status = str(self.problem.status)
+        except cp.error.SolverError as exc:  # reported as a status, never as a traceback
+            status = f"solver_error: {str(exc).splitlines()[0]}"
+        self.solve_seconds += time.perf_counter() - t0
+        self.solves += 1
+        if status != cp.OPTIMAL or self.a.value is None:
+            return SliceResult(a1, a2, status)
+        a, b = float(self.a.value), float(self.b.value)
+        binding = tuple(n for n, c in self.named.items() if c.dual_value is not None and float(np.max(np.abs(c.dual_value))) > 1e-6)
+        return SliceResult(a1, a2, status, k1=a * a1, k2=b * a2, decay=a / 2, lyapunov_ok=_recheck(a, b, sp.u_d, a / 2),
+                           binding=binding)
+
+    def grid(self, a1s: Any, a2s: Any) -> list[SliceResult]:
+        """Optima over the grid ``a1s x a2s``."""
+        return [self.solve(float(a1), float(a2)) for a1 in a1s for a2 in a2s]
+
+
+def _recheck(a: float, b: float, u: float, sigma: float) -> bool:
+    """Numeric re-check of a slice optimum: poles of ``A`` left of ``-0.999 sigma`` and a Lyapunov
+    matrix ``P > 0`` with ``(A + s I)^T P + P (A + s I) = -I``, ``s = 0.999 sigma``."""
+    if not (sigma > 0 and math.isfinite(sigma)):
+        return False
+    A = np.array([[0.0, u], [-b * u, -a]])
+    s = 0.999 * sigma
+    if np.max(np.linalg.eigvals(A).real) > -s:
+        return False
+    As = A + s * np.eye(2)
+    try:
+        P = scipy.linalg.solve_continuous_lyapunov(As.T, -np.eye(2))
+    except (np.linalg.LinAlgError, ValueError):
+        return False
+    P = (P + P.T) / 2
+    resid = np.max(np.abs(As.T @ P + P @ As + np.eye(2)))
+    return bool(np.min(np.linalg.eigvalsh(P)) > 0 and resid < 1e-8 * max(1.0, np.max(np.abs(P))))
+
+
+def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float = 0.0) -> dict[str, float]:
+    """Smallest relaxation of each named limit that makes the slice feasible (elastic LP/SOCP).
+
+    Every limit ``g_i <= l_i`` becomes ``g_i <= l_i + s_i`` with ``s_i >= 0`` in the limit's own unit and
+    ``sum s_i / scale_i`` is minimised; a positive ``s_i`` names a limit in the conflict. Returns
+    ``{name: slack}`` (only the positive ones) plus ``"status"``.
+    """
+    import cvxpy as cp
+
+    u, dt = spec.u_d, spec.dt
+    r = 1.0 - spec.margins.spectral_radius
+    a, b = cp.Variable(nonneg=True), cp.Variable(nonneg=True)
+    s = {n: cp.Variable(nonneg=True, name=n) for n in ("turn_rate", "wheel_speed", "sonar_validity", "sampled_data")}
+    bud = turn_budget(spec)
+    cs = sonar_level(spec)
+    g1 = a2 * _g1(a2, spec.x0)
+    tr = 2 - a * dt - b * u**2 * dt**2 / 2
+    det = 1 - a * dt + b * u**2 * dt**2 / 2
+    cons = [
+        a1 * a + u * a2 * b <= bud["turn_rate"] + s["turn_rate"],
+        a1 * a + u * a2 * b <= bud["wheel_speed"] + s["wheel_speed"],
+        g1 * b <= cs + s["sonar_validity"],
+        det <= r * r + s["sampled_data"], tr <= r + det / r + s["sampled_data"], -tr <= r + det / r + s["sampled_data"],
+        cp.square(a) <= 4 * u**2 * b, a >= 2 * min_decay,
+    ]
+    scale = {"turn_rate": max(spec.omega_max, 1e-6), "wheel_speed": max(spec.omega_max, 1e-6),
+             "sonar_validity": max(spec.validity_angle**2 / 2, 1e-9), "sampled_data": 0.01}
+    prob = cp.Problem(cp.Minimize(sum(s[n] / scale[n] for n in s) - 1e-6 * a), cons)
+    try:
+        prob.solve(solver="CLARABEL")
+    except cp.error.SolverError:
+        return {"status": "solver_error"}
+    out: dict[str, Any] = {"status": str(prob.status)}
+    if prob.status == cp.OPTIMAL:
+        for n, v in s.items():
+            if v.value is not None and float(v.value) > 1e-7 * scale[n]:
+                out[n] = float(v.value)
+    return out

@@ -1,0 +1,238 @@
+"""The nonlinear design (CasADi + Ipopt): multiple shooting of the sampled closed loop.
+
+Decision variables: the law's constants ``(k1, k2, a1, a2, k, u_d)`` (``u_d`` fixed unless the task maximises
+it) and the sampled states ``z_n = (x_tilde_n, phi_n)`` of one trajectory per worst initial state of the
+envelope. The shooting constraints ``z_{n+1} = F(z_n)`` use
+:func:`corridornav.analysis.law.sampled_step` over the CASADI backend, so the loop that is optimised is
+the expression that is proved and simulated.
+
+Every named constraint of :mod:`~corridornav.design.constraints` appears:
+
+- ``turn_rate``, ``wheel_speed``, ``forward_motion``, ``sonar_validity``, ``wall_contact``: on the constants;
+- ``sampled_data``: the Jury test of the linearised sampled loop with radius ``r = 1 - margin``
+  (``det <= r^2``, ``|tr| <= r + det/r``);
+- ``no_chatter``: path constraint ``|omega_{n+1} - omega_n| <= (1 - m) alpha_max dt`` along every trajectory;
+- path constraints ``|x_tilde_n| <= clearance`` and ``|phi_n| <= validity - margin`` (wall contact and sonar
+  validity along the sampled trajectories themselves).
+
+Objectives (``objective=``):
+
+- ``"settling"``: the time-weighted error ``sum_n t_n e_n dt`` (ITSE) with the errors normalised by the
+  settling band, which penalises late error and so shortens the 2 % settling time; the settling time itself
+  is measured afterwards by simulation;
+- ``"ise"``: ``sum_n e_n dt``;
+- ``"decay"``: minimise the Jury radius ``r`` (the linearised sampled decay rate).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from corridornav.analysis import law
+from corridornav.analysis.backend import CASADI
+
+from .constraints import DesignSpec
+
+__all__ = ["OBJECTIVES", "NLPResult", "ShootingProblem", "solve_nlp"]
+
+OBJECTIVES = ("settling", "ise", "decay")
+_NAMES = ("k1", "k2", "a1", "a2", "k", "u_d")
+
+
+@dataclass(frozen=True)
+class NLPResult:
+    """Outcome of one Ipopt solve.
+
+    Attributes
+    ----------
+    params : dict
+        ``k1, k2, a1, a2, k, u_d`` at the solution.
+    status : str
+        Ipopt's return status (``"Solve_Succeeded"``, ...).
+    success : bool
+    seconds : float
+        Wall time of the solve (build excluded).
+    build_seconds : float
+    iterations : int
+    objective : float
+    trajectories : ndarray, shape (S, 2, N + 1)
+        The shooting states at the solution.
+    """
+
+    params: dict[str, float]
+    status: str
+    success: bool
+    seconds: float
+    build_seconds: float
+    iterations: int
+    objective: float
+    trajectories: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2, 0)))
+
+
+class ShootingProblem:
+    """The multiple-shooting NLP of one design, built once; :meth:`solve` may be called repeatedly with
+    different settling bands (only variable bounds change, so the Ipopt instance is reused)."""
+
+    def __init__(self, spec: DesignSpec, objective: str = "settling", horizon: float | None = None, max_iter: int = 200,
+                 warm: dict[str, float] | None = None) -> None:
+        import casadi as ca
+
+        if objective not in OBJECTIVES:
+            raise ValueError(f"tune_nlp.objective: expected one of {', '.join(OBJECTIVES)}, got {objective!r}")
+        t_build = time.perf_counter()
+        self.spec, self.objective = spec, objective
+        m = spec.margins
+        eps = 1e-6  # keep Ipopt's constraint tolerance inside the required margins
+        dt = spec.dt
+        H = spec.task.horizon if horizon is None else horizon
+        N = int(math.ceil(H / dt))
+        S = len(spec.worst_states)
+        xb, pb = spec.band
+        r_fix = 1.0 - m.spectral_radius - eps
+        ud_lo, ud_hi = (spec.u_d, spec.u_d)
+        if spec.task.maximise_speed:
+            ud_hi = spec.task.u_d_max if spec.task.u_d_max is not None else spec.wheel_speed_max
+            ud_lo = min(0.05, ud_hi)
+        self.N, self.S, self.dt = N, S, dt
+        Ps = ca.SX.sym("p", 6)
+        nss = SimpleNamespace(**{n: Ps[i] for i, n in enumerate(_NAMES)})
+        z = ca.SX.sym("z", 2)
+        xn, pn = law.sampled_step(z[0], z[1], nss, dt, CASADI.get())
+        F = ca.Function("F", [z, Ps], [ca.vertcat(xn, pn)])
+        W = ca.Function("W", [z, Ps], [law.law(z[0], z[1], nss, CASADI.get())[1]])
+        P = ca.MX.sym("p", 6)
+        R = ca.MX.sym("r")
+        ns = SimpleNamespace(**{n: P[i] for i, n in enumerate(_NAMES)})
+        FN, WN = F.map(N), W.map(N + 1)
+
+        Zs = [ca.MX.sym(f"Z{s}", 2, N + 1) for s in range(S)]
+        w_list = [P, R] + [ca.vec(Z) for Z in Zs]
+        g, lbg, ubg = [], [], []
+
+        def add(expr: Any, lo: float, hi: float) -> None:
+            g.append(expr)
+            n = expr.numel()
+            lbg.extend([lo] * n)
+            ubg.extend([hi] * n)
+
+        k1, k2, a1, a2, k, ud = (P[i] for i in range(6))
+        wp = spec.omega_p_max
+        add(k1 + k2 * ud + wp, -ca.inf, spec.omega_max - m.turn_rate - eps)  # turn_rate
+        add(ud + (k1 + k2 * ud + wp) * spec.track_width / 2, -ca.inf, spec.wheel_speed_max - m.wheel_speed - eps)  # wheel_speed
+        add(k * spec.x_op - (1 - m.forward_motion) * ud, -ca.inf, -eps)  # forward_motion
+        v_env = law.lyapunov(spec.x0, spec.phi0, ns, CASADI.get())
+        th = spec.validity_angle - m.sonar_validity - eps
+        add(v_env, -ca.inf, th * th / 2)  # sonar_validity
+        if not (spec.phi0 == 0 and spec.x0 >= spec.clearance):  # otherwise V(x0) = G(clearance) identically
+            add(v_env - law.lyapunov_integral(spec.clearance, ns, CASADI.get()), -ca.inf, 0.0)  # wall_contact
+        tr, det = (2 - k1 / a1 * dt - k2 / a2 * ud**2 * dt**2 / 2, 1 - k1 / a1 * dt + k2 / a2 * ud**2 * dt**2 / 2)
+        add(det - R * R, -ca.inf, 0.0)  # sampled_data (Jury, radius R)
+        add(tr - R - det / R, -ca.inf, 0.0)
+        add(-tr - R - det / R, -ca.inf, 0.0)
+        dwb = (1 - m.chatter) * spec.chatter_bound - eps
+        J = 0
+        tgrid = np.arange(N + 1) * dt
+        for s, Z in enumerate(Zs):
+            add(ca.vec(Z[:, 1:] - FN(Z[:, :-1], ca.repmat(P, 1, N))), 0.0, 0.0)  # shooting
+            om = WN(Z, ca.repmat(P, 1, N + 1))
+            add(ca.vec(om[1:] - om[:-1]), -dwb, dwb)  # no_chatter along the trajectory
+            e = (Z[0, :] / xb) ** 2 + (Z[1, :] / pb) ** 2
+            if objective == "settling":
+                J = J + ca.sum2(e * ca.DM(tgrid).T) * dt
+            elif objective == "ise":
+                J = J + ca.sum2(e) * dt
+        if objective == "decay":
+            J = R
+        else:
+            J = J / (S * H * H if objective == "settling" else S * H)
+
+        wvec = ca.vertcat(*w_list)
+        gvec = ca.vertcat(*g)
+        # bounds: constants positive (k >= 0), r in (0, r_fix], states inside the walls and the sonar validity
+        big = 100.0
+        lbx = [1e-3, 1e-3, 1e-2, 1e-2, 0.0, ud_lo, 0.05]
+        ubx = [big, big, big, big, big, ud_hi, r_fix]
+        warm = warm or {"k1": 0.1, "k2": 0.5, "a1": 0.5, "a2": 1.0, "k": 0.0}
+        x0w = [warm["k1"], warm["k2"], warm["a1"], warm["a2"], warm.get("k", 0.0), warm.get("u_d", spec.u_d), r_fix]
+        for z0 in spec.worst_states:
+            lbs = np.tile([-spec.clearance, -th], N + 1)
+            ubs = np.tile([spec.clearance, th], N + 1)
+            lbs[:2] = ubs[:2] = z0
+            lbx += lbs.tolist()
+            ubx += ubs.tolist()
+        # warm trajectories: simulate the warm constants
+        from .constraints import simulate_sampled
+
+        wg = SimpleNamespace(k1=x0w[0], k2=x0w[1], a1=x0w[2], a2=x0w[3], k=x0w[4], u_d=x0w[5])
+        for z0 in spec.worst_states:
+            X, Ph, _ = simulate_sampled(wg, z0, dt, N)
+            Zw = np.vstack([X, Ph])
+            Zw[0] = np.clip(Zw[0], -spec.clearance, spec.clearance)
+            Zw[1] = np.clip(Zw[1], -th, th)
+            x0w += Zw.T.reshape(-1).tolist()
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
+                "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5}
+        self._nlp, self._opts = {"x": wvec, "f": J, "g": gvec}, opts
+        self._solvers: dict[int, Any] = {}
+        self.solver = ca.nlpsol("tune", "ipopt", self._nlp, opts)
+        self.lbx, self.ubx, self.lbg, self.ubg = np.array(lbx), np.array(ubx), lbg, ubg
+        self.x_warm = np.array(x0w)
+        self.band_bounds = (0.9 * xb, 0.9 * pb)  # 10 % inside the band: the settling time is robust to round-off
+        self.build_seconds = time.perf_counter() - t_build
+
+    def solve(self, x_init: np.ndarray | None = None, settle_by: float | None = None,
+              max_iter: int | None = None) -> tuple[NLPResult, np.ndarray]:
+        """One Ipopt solve; ``settle_by`` (s) adds the band ``|x| <= xb, |phi| <= pb`` from that time on.
+
+        Returns the result and the full primal vector (to warm-start the next solve).
+        """
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        if settle_by is not None:
+            n0 = max(1, int(math.ceil(settle_by / self.dt)))
+            xb, pb = self.band_bounds
+            for s in range(self.S):
+                off = 7 + s * 2 * (self.N + 1)
+                idx = off + 2 * np.arange(n0, self.N + 1)
+                lbx[idx] = np.maximum(lbx[idx], -xb)
+                ubx[idx] = np.minimum(ubx[idx], xb)
+                lbx[idx + 1] = np.maximum(lbx[idx + 1], -pb)
+                ubx[idx + 1] = np.minimum(ubx[idx + 1], pb)
+        x0 = self.x_warm if x_init is None else np.clip(x_init, lbx, ubx)
+        t0 = time.perf_counter()
+        solver = self.solver if max_iter is None else self._limited(max_iter)
+        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        secs = time.perf_counter() - t0
+        st = solver.stats()
+        xs = np.asarray(sol["x"]).ravel()
+        # Ipopt relaxes bounds by ~1e-8; clip the constants back (every constraint is re-checked afterwards)
+        params = {n: float(min(max(xs[i], self.lbx[i]), self.ubx[i])) for i, n in enumerate(_NAMES)}
+        trajs = xs[7:].reshape(self.S, self.N + 1, 2).transpose(0, 2, 1)
+        res = NLPResult(params=params, status=str(st.get("return_status", "unknown")), success=bool(st.get("success", False)),
+                        seconds=secs, build_seconds=self.build_seconds, iterations=int(st.get("iter_count", -1)),
+                        objective=float(sol["f"]), trajectories=trajs)
+        return res, xs
+
+    def _limited(self, max_iter: int) -> Any:
+        import casadi as ca
+
+        if max_iter not in self._solvers:
+            self._solvers[max_iter] = ca.nlpsol("tune_limited", "ipopt", self._nlp, {**self._opts, "ipopt.max_iter": max_iter})
+        return self._solvers[max_iter]
+
+
+def solve_nlp(spec: DesignSpec, warm: dict[str, float], objective: str = "settling", horizon: float | None = None,
+              max_iter: int = 200) -> NLPResult:
+    """One solve of the multiple-shooting design from the warm start ``warm`` (``k1, k2, a1, a2, k``, optional ``u_d``).
+
+    Raises
+    ------
+    ValueError
+        Unknown objective.
+    """
+    return ShootingProblem(spec, objective, horizon, max_iter, warm).solve()[0]
