@@ -128,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("kind", choices=("gains", "robot"))
     s.add_argument("name")
     s.set_defaults(func=_cmd_show)
+    from . import _cli_tune; _cli_tune.register(sub)  # noqa: E702
     return p
 
 

@@ -113,7 +113,7 @@ class Task:
     envelope_phi: float = 0.0
     avoidance_allowance: float = 0.30
     settle_tol: float = 0.02
-    horizon: float = 40.0
+    horizon: float = 30.0
     margins: Margins = field(default_factory=Margins)
     description: str = ""
 

@@ -79,8 +79,8 @@ class ShootingProblem:
     """The multiple-shooting NLP of one design, built once; :meth:`solve` may be called repeatedly with
     different settling bands (only variable bounds change, so the Ipopt instance is reused)."""
 
-    def __init__(self, spec: DesignSpec, objective: str = "settling", horizon: float | None = None, max_iter: int = 200,
-                 warm: dict[str, float] | None = None) -> None:
+    def __init__(self, spec: DesignSpec, objective: str = "settling", horizon: float | None = None, max_iter: int = 80,
+                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.5) -> None:
         import casadi as ca
 
         if objective not in OBJECTIVES:
@@ -106,12 +106,12 @@ class ShootingProblem:
         xn, pn = law.sampled_step(z[0], z[1], nss, dt, CASADI.get())
         F = ca.Function("F", [z, Ps], [ca.vertcat(xn, pn)])
         W = ca.Function("W", [z, Ps], [law.law(z[0], z[1], nss, CASADI.get())[1]])
-        P = ca.MX.sym("p", 6)
-        R = ca.MX.sym("r")
+        P = ca.SX.sym("p", 6)
+        R = ca.SX.sym("r")
         ns = SimpleNamespace(**{n: P[i] for i, n in enumerate(_NAMES)})
         FN, WN = F.map(N), W.map(N + 1)
 
-        Zs = [ca.MX.sym(f"Z{s}", 2, N + 1) for s in range(S)]
+        Zs = [ca.SX.sym(f"Z{s}", 2, N + 1) for s in range(S)]
         w_list = [P, R] + [ca.vec(Z) for Z in Zs]
         g, lbg, ubg = [], [], []
 
@@ -177,7 +177,8 @@ class ShootingProblem:
             Zw[1] = np.clip(Zw[1], -th, th)
             x0w += Zw.T.reshape(-1).tolist()
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
-                "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5}
+                "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5,
+                "ipopt.max_cpu_time": max_cpu_time}
         self._nlp, self._opts = {"x": wvec, "f": J, "g": gvec}, opts
         self._solvers: dict[int, Any] = {}
         self.solver = ca.nlpsol("tune", "ipopt", self._nlp, opts)

@@ -318,7 +318,7 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
             if hi - lo <= 0.5:
                 break
             mid = lo + 0.7 * (hi - lo)  # the answer is usually near the warm start: search from above
-            r, x_new = prob.solve(best_x, settle_by=mid, max_iter=60)
+            r, x_new = prob.solve(best_x, settle_by=mid)
             runs.append(r)
             if r.success:
                 best_params, best_x, hi = r.params, x_new, mid

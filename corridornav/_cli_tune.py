@@ -1,0 +1,159 @@
+"""``corridornav tune`` and ``corridornav robots``. No logic of its own: parses, calls the design layer, prints."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+__all__ = ["register"]
+
+
+def _ud_list(text: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--pareto: expected comma-separated speeds in m/s such as '0.2,0.3,0.4', got {text!r}") from None
+    if len(vals) < 2 or not all(v > 0 and math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"--pareto: expected at least two positive speeds in m/s, got {text!r}")
+    return sorted(vals)
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from corridornav.design import builtin_robots, load_robot
+
+    print(f"{'name':<14} {'omega_max':>10} {'wheel':>7} {'track':>6} {'radius':>6} {'dt':>5} {'sonars':>6} {'validity':>8}  pairs")
+    print(f"{'':<14} {'rad/s':>10} {'m/s':>7} {'m':>6} {'m':>6} {'s':>5} {'':>6} {'deg':>8}")
+    for n in builtin_robots():
+        r = load_robot(n)
+        pairs = ",".join(r.sonar.side_pairs()) or "none"
+        print(f"{n:<14} {r.omega_max:>10.4g} {r.wheel_speed_max:>7.3g} {r.track_width:>6.3g} {r.footprint_radius:>6.3g} "
+              f"{r.dt:>5.3g} {r.sonar.n:>6d} {math.degrees(r.sonar.validity_angle):>8.3g}  {pairs}")
+    return 0
+
+
+def _print_result(res: Any) -> None:
+    g, sp = res.gains, res.spec
+    print(f"corridornav tune: robot {sp.robot.name!r}, task {sp.task.name!r}, objective {res.objective} "
+          f"({res.timing['total']:.2f} s: cvxpy {res.timing['cvxpy']:.2f}, casadi {res.timing['casadi']:.2f}, "
+          f"re-check {res.timing['recheck']:.2f}, simulation {res.timing['simulation']:.2f})\n")
+    print(f"gains ({res.source}): k1 = {g.k1:.5g} rad/s, k2 = {g.k2:.5g} rad/m, a1 = {g.a1:.5g} rad, a2 = {g.a2:.5g} m, "
+          f"k = {g.k:.5g} 1/s, u_d = {g.u_d:.4g} m/s; avoidance k_psi = {g.k_psi:.4g}, gamma = {g.gamma:.4g}\n")
+    w = max(len(n) for n in res.constraints)
+    print(f"{'constraint':<{w}}  verdict  {'value':>10}  {'limit':>10}  {'margin':>10}  {'required':>9}  active  method")
+    for n, c in res.constraints.items():
+        print(f"{n:<{w}}  {'holds' if c.holds else 'FAILS':<7}  {c.value:>10.5g}  {c.limit:>10.5g}  {c.margin:>+10.4g}  "
+              f"{c.required:>9.3g}  {'yes' if c.active else 'no':<6}  {c.method} ({c.unit})")
+    if res.claims:
+        print("\nrigorous re-check (corridornav.analysis):")
+        for c in res.claims:
+            m = "-" if c.margin is None else f"{c.margin:+.4g}"
+            print(f"  {c.id:<28} {'holds' if c.holds else 'FAILS':<6} margin {m:>10}  {c.method}")
+    st = res.settling
+    x0, p0 = sp.worst_states[0]
+    print(f"\n2 % settling of the sampled nonlinear loop (dt = {sp.dt:g} s) from x_tilde = {x0:.3g} m, phi = {math.degrees(p0):.3g} deg"
+          f" (band |x| <= {st['band'][0]:.3g} m, |phi| <= {math.degrees(st['band'][1]):.3g} deg):")
+    print(f"  tuned {max(st['tuned']):.1f} s, paper's gains {max(st['paper']):.1f} s "
+          f"({max(st['paper']) / max(st['tuned']):.2f}x faster); best convex slice {st['warm_start']:.1f} s")
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from corridornav.analysis._io import atomic_write_text
+    from corridornav.design import load_robot
+    from corridornav.design.errors import DesignInfeasibleError
+    from corridornav.design.task import load_task
+    from corridornav.design.tuning import tune_gains, write_gains
+
+    robot = load_robot(args.robot)
+    task = load_task(args.task)
+    if args.pareto:
+        return _pareto(args, robot, task)
+    try:
+        res = tune_gains(robot, task, objective=args.objective, name=args.name)
+    except DesignInfeasibleError as exc:
+        sys.stdout.write(f"corridornav tune: INFEASIBLE for robot {robot.name!r} in task {task.name!r}\n")
+        sys.stdout.write(f"  {exc.summary}\n  conflicting constraints: {', '.join(exc.conflicts)}\n")
+        for r in exc.relax:
+            sys.stdout.write(f"  - {r}\n")
+        if args.json:
+            atomic_write_text(args.json, json.dumps({"feasible": False, **exc.to_dict()}, indent=2, default=str) + "\n")
+        return 1
+    _print_result(res)
+    if args.out:
+        write_gains(res, args.out)
+        print(f"\nwrote {args.out} (check it with: corridornav verify --robot {args.robot} --gains {args.out}"
+              f"{' --envelope %g,%g' % (res.spec.x0, math.degrees(res.spec.phi0))})")
+    if args.json:
+        atomic_write_text(args.json, json.dumps({"feasible": True, **res.to_dict()}, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _pareto(args: argparse.Namespace, robot: Any, task: Any) -> int:
+    from corridornav.analysis._io import atomic_write_text
+    from corridornav.design.errors import DesignInfeasibleError
+    from corridornav.design.tuning import tune_gains
+
+    rows = ["u_d,feasible,settling_s,turn_rate_margin,wheel_speed_margin,sonar_margin_deg,spectral_margin,k1,k2,a1,a2,k"]
+    pts = []
+    for ud in args.pareto:
+        try:
+            r = tune_gains(robot, task.replace(u_d=ud), objective=args.objective)
+        except DesignInfeasibleError as exc:
+            rows.append(f"{ud},false,,,,,,,,,,")
+            print(f"u_d = {ud:g} m/s: infeasible ({', '.join(exc.conflicts)})")
+            continue
+        c, g = r.constraints, r.gains
+        ts = max(r.settling["tuned"])
+        rows.append(f"{ud},true,{ts:.3f},{c['turn_rate'].margin:.6g},{c['wheel_speed'].margin:.6g},"
+                    f"{math.degrees(c['sonar_validity'].margin):.6g},{c['sampled_data'].margin:.6g},{g.k1:.6g},{g.k2:.6g},"
+                    f"{g.a1:.6g},{g.a2:.6g},{g.k:.6g}")
+        pts.append((ud, ts, c["turn_rate"].margin))
+        print(f"u_d = {ud:g} m/s: settling {ts:.1f} s, turn-rate margin {c['turn_rate'].margin:+.4g} rad/s")
+    prefix = args.pareto_out
+    atomic_write_text(prefix + ".csv", "\n".join(rows) + "\n")
+    print(f"wrote {prefix}.csv")
+    if pts:
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from corridornav.analysis._io import atomic_write_bytes
+
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        ax.plot([p[2] for p in pts], [p[1] for p in pts], "o-")
+        for ud, ts, mg in pts:
+            ax.annotate(f"u_d={ud:g}", (mg, ts), fontsize=8)
+        ax.set_xlabel("turn-rate margin (rad/s)")
+        ax.set_ylabel("2 % settling time (s)")
+        ax.set_title(f"{robot.name}: trade-off over u_d")
+        buf = io.BytesIO()
+        fig.tight_layout()
+        fig.savefig(buf, format="png", dpi=120)
+        plt.close(fig)
+        atomic_write_bytes(prefix + ".png", buf.getvalue())
+        print(f"wrote {prefix}.png")
+    return 0 if pts else 1
+
+
+def register(sub: Any) -> None:
+    """Add ``tune`` and ``robots`` to the ``corridornav`` subparsers."""
+    from corridornav.design.tune_nlp import OBJECTIVES
+
+    t = sub.add_parser("tune", help="design gains for a robot and a task (cvxpy + CasADi, re-checked rigorously)")
+    t.add_argument("--robot", default="pioneer-2dx", help="built-in robot name or TOML path (default: pioneer-2dx)")
+    t.add_argument("--task", default="paper-corridor", help="built-in task name or TOML path (default: paper-corridor)")
+    t.add_argument("--objective", choices=OBJECTIVES, default="settling", help="what the nonlinear design minimises")
+    t.add_argument("--name", default=None, help="name of the gain set (default tuned-<robot>)")
+    t.add_argument("--out", metavar="PATH", help="write the gain set (TOML, with provenance)")
+    t.add_argument("--json", metavar="PATH", help="write the full result (or the infeasibility diagnosis) as JSON")
+    t.add_argument("--pareto", type=_ud_list, metavar="UD,UD,...", help="sweep u_d (m/s) and write the trade-off")
+    t.add_argument("--pareto-out", default="pareto", metavar="PREFIX", help="PREFIX.csv and PREFIX.png (default: pareto)")
+    t.set_defaults(func=_cmd_tune)
+    r = sub.add_parser("robots", help="list the built-in robot profiles")
+    r.set_defaults(func=_cmd_robots)
