@@ -189,12 +189,15 @@ def _recheck(a: float, b: float, u: float, sigma: float) -> bool:
     return bool(np.min(np.linalg.eigvalsh(P)) > 0 and resid < 1e-8 * max(1.0, np.max(np.abs(P))))
 
 
-def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float = 0.0) -> dict[str, float]:
+def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float = 0.0,
+                      only: str | None = None) -> dict[str, Any]:
     """Smallest relaxation of each named limit that makes the slice feasible (elastic LP/SOCP).
 
     Every limit ``g_i <= l_i`` becomes ``g_i <= l_i + s_i`` with ``s_i >= 0`` in the limit's own unit and
     ``sum s_i / scale_i`` is minimised; a positive ``s_i`` names a limit in the conflict. Returns
-    ``{name: slack}`` (only the positive ones) plus ``"status"``.
+    ``{name: slack}`` (only the positive ones), ``"status"`` and ``"binding"`` (limits whose constraint is
+    tight at the optimum: the other side of the conflict). ``only`` allows a slack on that limit alone
+    (how far it alone must move).
     """
     import cvxpy as cp
 
@@ -207,13 +210,16 @@ def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float =
     g1 = a2 * _g1(a2, spec.x0)
     tr = 2 - a * dt - b * u**2 * dt**2 / 2
     det = 1 - a * dt + b * u**2 * dt**2 / 2
-    cons = [
-        a1 * a + u * a2 * b <= bud["turn_rate"] + s["turn_rate"],
-        a1 * a + u * a2 * b <= bud["wheel_speed"] + s["wheel_speed"],
-        g1 * b <= cs + s["sonar_validity"],
-        det <= r * r + s["sampled_data"], tr <= r + det / r + s["sampled_data"], -tr <= r + det / r + s["sampled_data"],
-        cp.square(a) <= 4 * u**2 * b, a >= 2 * min_decay,
-    ]
+    named = {
+        "turn_rate": [a1 * a + u * a2 * b <= bud["turn_rate"] + s["turn_rate"]],
+        "wheel_speed": [a1 * a + u * a2 * b <= bud["wheel_speed"] + s["wheel_speed"]],
+        "sonar_validity": [g1 * b <= cs + s["sonar_validity"]],
+        "sampled_data": [det <= r * r + s["sampled_data"], tr <= r + det / r + s["sampled_data"],
+                         -tr <= r + det / r + s["sampled_data"]],
+    }
+    cons = [c for v in named.values() for c in v] + [cp.square(a) <= 4 * u**2 * b, a >= 2 * min_decay]
+    if only is not None:
+        cons += [s[n] == 0 for n in s if n != only]
     scale = {"turn_rate": max(spec.omega_max, 1e-6), "wheel_speed": max(spec.omega_max, 1e-6),
              "sonar_validity": max(spec.validity_angle**2 / 2, 1e-9), "sampled_data": 0.01}
     prob = cp.Problem(cp.Minimize(sum(s[n] / scale[n] for n in s) - 1e-6 * a), cons)
@@ -226,4 +232,6 @@ def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float =
         for n, v in s.items():
             if v.value is not None and float(v.value) > 1e-7 * scale[n]:
                 out[n] = float(v.value)
+        out["binding"] = [n for n, cl in named.items()
+                          if any(c.dual_value is not None and float(np.max(np.abs(c.dual_value))) > 1e-6 for c in cl)]
     return out

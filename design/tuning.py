@@ -181,13 +181,17 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
         d = elastic_diagnosis(spec, s.a1, s.a2)
         if d.get("status") != "optimal":
             continue
-        cost = sum(v / scale[k] for k, v in d.items() if k in scale)
+        cost = sum(float(v) / scale[k] for k, v in d.items() if k in scale)
         if cost < best_cost:
             best, best_cost, best_slice = d, cost, (s.a1, s.a2)
-    conflicts = tuple(k for k in (best or {}) if k in scale)
-    if not conflicts:
-        conflicts = ("turn_rate", "sonar_validity", "sampled_data")
-    relax = [_RELAX[c](spec, best.get(c, 0.0) if best else 0.0) for c in conflicts]
+    slack = [k for k in (best or {}) if k in scale]
+    bind = [k for k in (best or {}).get("binding", []) if k not in slack]
+    conflicts = tuple(slack + bind) or ("turn_rate", "sonar_validity", "sampled_data")
+    relax = []
+    for c in conflicts:  # how far each limit alone would have to move (elastic program with that slack only)
+        d = elastic_diagnosis(spec, *best_slice, only=c) if best else {}
+        if d.get("status") == "optimal":
+            relax.append(_RELAX[c](spec, d.get(c, 0.0)))
     # speed is what the user most often can give up: find the largest u_d that would work (bisection)
     ud_ok = _largest_feasible_ud(spec)
     if ud_ok is not None and ud_ok < spec.u_d:

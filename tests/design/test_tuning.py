@@ -1,0 +1,216 @@
+"""Gain design: convex slices vs closed form, CasADi feasibility re-checked independently, dense checks,
+infeasibility diagnosis, gain-set files."""
+
+import math
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from corridornav.analysis import gains_from_dict, load_gains
+from corridornav.analysis import law
+from corridornav.analysis.backend import NUMPY
+from corridornav.analysis.linear import sampled_matrix
+from corridornav.design import load_robot
+from corridornav.design.constraints import (
+    CONSTRAINT_NAMES,
+    evaluate_constraints,
+    resolve_spec,
+    sampled_trace_det,
+    settling_time,
+    spectral_radius,
+)
+from corridornav.design.errors import DesignInfeasibleError
+from corridornav.design.task import Task, load_task
+from corridornav.design.tune_convex import ConvexSlices, slice_closed_form
+from corridornav.design.tuning import load_gains_for, tune_gains, write_gains
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return resolve_spec(load_robot("pioneer-2dx"), load_task("paper-corridor"))
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    return tune_gains(load_robot("pioneer-2dx"), load_task("paper-corridor"))
+
+
+def test_paper_settling_reproduced(spec):
+    # independent integration of the sampled loop: scipy solve_ivp of eq. (2) with omega, u held per period
+    g = load_gains("paper")
+    z = np.array([spec.x0, 0.0])
+    xs = [z[0]]
+    for _ in range(800):
+        u, w = law.law(z[0], z[1], g, NUMPY)
+        sol = solve_ivp(lambda t, y: [float(u) * math.sin(y[1]), float(w)], (0, spec.dt), z, rtol=1e-10, atol=1e-12)
+        z = sol.y[:, -1]
+        xs.append(z[0])
+    xs = np.abs(np.array(xs))
+    ts_ref = (np.flatnonzero(xs > spec.band[0])[-1] + 1) * spec.dt
+    ts = float(settling_time(g, (spec.x0, 0.0), spec.dt, (spec.band[0], 10.0), 80.0))
+    assert ts == pytest.approx(ts_ref, abs=spec.dt + 1e-9)
+    assert 45 < ts < 60  # the paper's gains (k = 0.3) are slow from the wall
+
+
+def test_sampled_matrix_closed_form_matches_analysis(rng):
+    for _ in range(5):
+        k1, k2, a1, a2 = rng.uniform(0.05, 2.0, 4)
+        g = load_gains("paper").replace(k1=k1, k2=k2, a1=a1, a2=a2)
+        A = sampled_matrix(g, 0.1)
+        tr, det = sampled_trace_det(k1, k2, a1, a2, g.u_d, 0.1)
+        assert tr == pytest.approx(np.trace(A), rel=1e-9)
+        assert det == pytest.approx(np.linalg.det(A), rel=1e-9)
+        assert float(spectral_radius(tr, det)) == pytest.approx(np.max(np.abs(np.linalg.eigvals(A))), rel=1e-9)
+
+
+def test_convex_slice_matches_closed_form(spec):
+    cs = ConvexSlices(spec)
+    checked = 0
+    for a1 in (0.1, 0.3, 1.0):
+        for a2 in (0.2, 1.0, 3.0):
+            r = cs.solve(a1, a2)
+            assert r.status == "optimal"
+            if any(b.startswith("sampled_data") for b in r.binding):
+                continue  # the closed form ignores the Jury limits
+            assert r.decay == pytest.approx(slice_closed_form(spec, a1, a2), rel=1e-5)
+            assert r.lyapunov_ok
+            checked += 1
+    assert checked >= 5
+
+
+def test_convex_slice_reports_infeasible_status():
+    robot = load_robot("pioneer-2dx")
+    sp = resolve_spec(robot, load_task("paper-corridor").replace(avoidance_allowance=0.0,
+                      margins=load_task("paper-corridor").margins.__class__(spectral_radius=0.2)))
+    r = ConvexSlices(sp).solve(0.3, 1.0)
+    assert r.status == "infeasible" and not r.ok
+
+
+def test_tuned_meets_done_when(tuned, spec):
+    paper = max(tuned.settling["paper"])
+    ts = max(tuned.settling["tuned"])
+    assert ts * 2.5 <= paper  # at least 2.5x faster than the paper's gains from the worst envelope state
+    assert all(c.holds for c in tuned.constraints.values())
+    assert all(c.holds for c in tuned.claims)
+    assert {c.id for c in tuned.claims} >= {"omega_bound_with_avoidance", "turn_rate_limit", "wheel_speed_bound",
+                                            "certified_region", "linearisation"}
+
+
+def test_decay_optimal_slice_settles_slower_than_tuned(tuned, spec):
+    best = max((s for s in tuned.slices if s.ok), key=lambda s: s.decay)
+    g = SimpleNamespace(k1=best.k1, k2=best.k2, a1=best.a1, a2=best.a2, k=0.0, u_d=spec.u_d)
+    assert float(settling_time(g, spec.worst_states[0], spec.dt, spec.band, 200.0)) > max(tuned.settling["tuned"])
+
+
+def test_casadi_solution_feasible_when_rechecked_independently(tuned, spec, rng):
+    g = tuned.gains
+    assert tuned.source == "casadi"
+    # independent re-simulation of the sampled loop from perturbed envelope states: walls and sonar validity
+    for _ in range(20):
+        x0 = rng.uniform(-spec.x0, spec.x0)
+        z = np.array([x0, 0.0])
+        for _ in range(400):
+            u, w = law.law(z[0], z[1], g, NUMPY)
+            h = float(w) * spec.dt / 2
+            z = np.array([z[0] + float(u) * spec.dt * math.sin(z[1] + h) * (math.sin(h) / h if h else 1.0),
+                          z[1] + float(w) * spec.dt])
+            assert abs(z[0]) <= spec.clearance + 1e-12
+            assert abs(z[1]) <= spec.validity_angle - spec.margins.sonar_validity + 1e-9
+    # the linearisation at dt by numpy eigenvalues of the matrix exponential discretisation
+    rho = np.max(np.abs(np.linalg.eigvals(sampled_matrix(g, spec.dt))))
+    assert rho <= 1 - spec.margins.spectral_radius + 1e-9
+
+
+def test_tuned_dense_sampling_of_every_constraint(tuned, spec, rng):
+    g = tuned.gains
+    xs = rng.uniform(-spec.clearance, spec.clearance, 200000)
+    ps = rng.uniform(-math.pi, math.pi, 200000)
+    u, w = law.law(xs, ps, g, NUMPY)
+    tot = np.abs(w) + tuned.spec.omega_p_max
+    assert tot.max() <= spec.omega_max - spec.margins.turn_rate + 1e-12  # turn_rate (dense)
+    assert (u + tot * spec.track_width / 2).max() <= spec.wheel_speed_max - spec.margins.wheel_speed  # wheel_speed
+    assert law.linear_speed(xs, 0 * ps, g, NUMPY, clip=False).min() >= spec.margins.forward_motion * g.u_d - 1e-12
+    # sonar validity and wall contact: sampled envelope states keep V below both levels
+    env_x = rng.uniform(-spec.x0, spec.x0, 5000)
+    v = law.lyapunov(env_x, rng.uniform(-spec.phi0, spec.phi0, 5000), g, NUMPY)
+    assert np.sqrt(2 * v).max() <= spec.validity_angle - spec.margins.sonar_validity + 1e-12
+    assert v.max() <= law.lyapunov_integral(spec.clearance, g, NUMPY) + 1e-15
+    # no chatter: one period of the sampled loop from states of {V <= V(x0)}
+    vmax = float(law.lyapunov(spec.x0, spec.phi0, g, NUMPY))
+    xs2, ps2 = rng.uniform(-spec.x0, spec.x0, 50000), rng.uniform(-0.3, 0.3, 50000)
+    inside = law.lyapunov(xs2, ps2, g, NUMPY) <= vmax
+    x1, p1 = law.sampled_step(xs2[inside], ps2[inside], g, spec.dt, NUMPY)
+    dw = np.abs(law.law(x1, p1, g, NUMPY)[1] - law.law(xs2[inside], ps2[inside], g, NUMPY)[1])
+    assert dw.max() <= spec.chatter_bound
+
+
+def test_constraint_evaluation_can_fail(spec):
+    c = evaluate_constraints(load_gains("paper"), spec)
+    assert set(c) == set(CONSTRAINT_NAMES)
+    assert not c["turn_rate"].holds  # the paper leaves 0.007 rad/s, the avoidance needs 0.28
+    assert c["sonar_validity"].holds
+
+
+def _variant(tmp_path, old, new, name):
+    from importlib.resources import files
+
+    text = files("corridornav.design").joinpath("data/robots/pioneer-2dx.toml").read_text()
+    assert old in text
+    text = text.replace(old, new).replace('name = "pioneer-2dx"', f'name = "{name}"')
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text)
+    return load_robot(p)
+
+
+def test_infeasible_robot_names_conflicting_limits(tmp_path):
+    # a 2-degree sonar validity caps the lateral stiffness below what the sampled-data margin needs
+    robot = _variant(tmp_path, "validity_angle_deg = 17.0", "validity_angle_deg = 2.0", "narrow-sonar")
+    with pytest.raises(DesignInfeasibleError) as ei:
+        tune_gains(robot, load_task("paper-corridor"))
+    e = ei.value
+    assert "sonar_validity" in e.conflicts and e.relax
+    assert "Traceback" not in str(e)
+    # a slow turner cannot reserve the avoidance allowance
+    slow = _variant(tmp_path, "omega_max = 1.0471975511965976", "omega_max = 0.2", "slow-turner")
+    with pytest.raises(DesignInfeasibleError, match="avoidance_allowance") as ei:
+        tune_gains(slow, load_task("paper-corridor"))
+    assert "turn_rate" in ei.value.conflicts and any("omega_max" in r for r in ei.value.relax)
+    # a wheel limit at cruise speed
+    crawl = _variant(tmp_path, "wheel_speed_max = 0.5 ", "wheel_speed_max = 0.3 ", "crawler")
+    with pytest.raises(DesignInfeasibleError, match="wheel-speed limit") as ei:
+        tune_gains(crawl, load_task("paper-corridor"))
+    assert set(ei.value.conflicts) == {"wheel_speed", "u_d"}
+
+
+def test_envelope_heading_beyond_sonar_is_diagnosed():
+    with pytest.raises(DesignInfeasibleError, match="sonar_validity"):
+        tune_gains(load_robot("pioneer-2dx"), Task(envelope_x=0.2, envelope_phi=math.radians(20)))
+
+
+def test_gain_file_roundtrip_and_robot_warning(tuned, tmp_path):
+    p = tmp_path / "g.toml"
+    write_gains(tuned, p)
+    g = load_gains(p)
+    assert (g.k1, g.k2, g.a1, g.a2, g.k, g.u_d) == (tuned.gains.k1, tuned.gains.k2, tuned.gains.a1, tuned.gains.a2,
+                                                     tuned.gains.k, tuned.gains.u_d)
+    prov = g.provenance
+    assert prov["robot"] == "pioneer-2dx" and prov["objective"] == "settling"
+    assert set(prov["constraints"]) == set(CONSTRAINT_NAMES)
+    assert "toolkit_version" in prov and prov["solvers"]["cvxpy"]["slices"] > 0
+    assert prov["solvers"]["casadi"]["statuses"][0] == "Solve_Succeeded"
+    with pytest.warns(UserWarning, match="designed for robot 'pioneer-2dx'"):
+        _, msg = load_gains_for(load_robot("pioneer-3dx"), p)
+    assert msg
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_gains_for("pioneer-2dx", p)[1] is None
+
+
+def test_bad_objective_and_task_errors():
+    with pytest.raises(ValueError, match="objective: expected one of"):
+        tune_gains(load_robot("pioneer-2dx"), objective="fastest")
+    with pytest.raises(ValueError, match="Task: expected exactly one of corridor_width"):
+        Task(corridor_width=1.4, wall_distance=0.5)
