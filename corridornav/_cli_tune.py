@@ -57,6 +57,8 @@ def _print_result(res: Any) -> None:
           f" (band |x| <= {st['band'][0]:.3g} m, |phi| <= {math.degrees(st['band'][1]):.3g} deg):")
     print(f"  tuned {max(st['tuned']):.1f} s, paper's gains {max(st['paper']):.1f} s "
           f"({max(st['paper']) / max(st['tuned']):.2f}x faster); best convex slice {st['warm_start']:.1f} s")
+    pp = st["tuned_perturbed_1pct"]
+    print(f"  tuned gains perturbed by +-1 % ({pp['samples']} samples): median {pp['median']:.1f} s, worst {pp['max']:.1f} s")
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:

@@ -43,6 +43,9 @@ __all__ = ["OBJECTIVES", "NLPResult", "ShootingProblem", "solve_nlp"]
 
 OBJECTIVES = ("settling", "ise", "decay")
 _NAMES = ("k1", "k2", "a1", "a2", "k", "u_d")
+#: The shooting problem asks for the settling band shrunk by this factor, so that the measured 2 % settling
+#: time does not jump when the gains move by round-off or a few per cent.
+BAND_FACTOR = 0.9
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,7 @@ class ShootingProblem:
     different settling bands (only variable bounds change, so the Ipopt instance is reused)."""
 
     def __init__(self, spec: DesignSpec, objective: str = "settling", horizon: float | None = None, max_iter: int = 80,
-                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.5) -> None:
+                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.3) -> None:
         import casadi as ca
 
         if objective not in OBJECTIVES:
@@ -106,12 +109,12 @@ class ShootingProblem:
         xn, pn = law.sampled_step(z[0], z[1], nss, dt, CASADI.get())
         F = ca.Function("F", [z, Ps], [ca.vertcat(xn, pn)])
         W = ca.Function("W", [z, Ps], [law.law(z[0], z[1], nss, CASADI.get())[1]])
-        P = ca.SX.sym("p", 6)
-        R = ca.SX.sym("r")
+        P = ca.MX.sym("p", 6)
+        R = ca.MX.sym("r")
         ns = SimpleNamespace(**{n: P[i] for i, n in enumerate(_NAMES)})
         FN, WN = F.map(N), W.map(N + 1)
 
-        Zs = [ca.SX.sym(f"Z{s}", 2, N + 1) for s in range(S)]
+        Zs = [ca.MX.sym(f"Z{s}", 2, N + 1) for s in range(S)]
         w_list = [P, R] + [ca.vec(Z) for Z in Zs]
         g, lbg, ubg = [], [], []
 
@@ -184,7 +187,7 @@ class ShootingProblem:
         self.solver = ca.nlpsol("tune", "ipopt", self._nlp, opts)
         self.lbx, self.ubx, self.lbg, self.ubg = np.array(lbx), np.array(ubx), lbg, ubg
         self.x_warm = np.array(x0w)
-        self.band_bounds = (0.9 * xb, 0.9 * pb)  # 10 % inside the band: the settling time is robust to round-off
+        self.band_bounds = (BAND_FACTOR * xb, BAND_FACTOR * pb)  # inside the band: robust to small gain changes
         self.build_seconds = time.perf_counter() - t_build
 
     def solve(self, x_init: np.ndarray | None = None, settle_by: float | None = None,

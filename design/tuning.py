@@ -164,7 +164,9 @@ def _a_priori(spec: DesignSpec) -> None:
 _RELAX = {
     "turn_rate": lambda sp, s: f"raise omega_max by {s:.3g} rad/s (to {sp.omega_max + s:.4g}) or lower avoidance_allowance by {s:.3g} rad/s",
     "wheel_speed": lambda sp, s: f"raise wheel_speed_max by {s * sp.track_width / 2:.3g} m/s or lower u_d",
-    "sonar_validity": lambda sp, s: f"raise the validity angle (c_s + {s:.3g}) or shrink the envelope (x0 = {sp.x0:.3g} m)",
+    "sonar_validity": lambda sp, s: (
+        f"raise the sonar validity angle to {math.degrees(math.sqrt(2 * (sonar_level(sp) + s) + sp.phi0**2) + sp.margins.sonar_validity):.3g} deg "
+        f"(now {math.degrees(sp.validity_angle):.3g}) or shrink the envelope (x0 = {sp.x0:.3g} m)"),
     "sampled_data": lambda sp, s: (f"lower the spectral-radius margin ({sp.margins.spectral_radius:.3g}) or the control period "
                                    f"dt = {sp.dt:g} s"),
 }
@@ -197,10 +199,17 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
     if ud_ok is not None and ud_ok < spec.u_d:
         relax.insert(0, f"lower u_d below {ud_ok:.3g} m/s")
     bud = turn_budget(spec)
-    summary = (f"No (k1, k2) in any of the {len(slices)} convex slices meets the linear limits together: the turn-rate limit "
-               f"needs k1 + {spec.u_d:g} k2 <= {bud['turn_rate']:.4g} rad/s (omega_max = {spec.omega_max:.4g} rad/s at "
-               f"u_d = {spec.u_d:g} m/s, after avoidance and margin), and the sampled-data margin needs a decay of at least "
-               f"{-math.log(1 - spec.margins.spectral_radius) / spec.dt:.3g} 1/s at dt = {spec.dt:g} s.")
+    parts = {
+        "turn_rate": f"the turn-rate limit needs k1 + {spec.u_d:g} k2 <= {bud['turn_rate']:.4g} rad/s (omega_max = "
+                     f"{spec.omega_max:.4g} rad/s at u_d = {spec.u_d:g} m/s, after the avoidance allowance and the margin)",
+        "wheel_speed": f"the wheel-speed limit needs k1 + {spec.u_d:g} k2 <= {bud['wheel_speed']:.4g} rad/s",
+        "sonar_validity": f"the sonar validity ({math.degrees(spec.validity_angle):.3g} deg) caps the lateral gain k2 for an "
+                          f"initial error of {spec.x0:.3g} m",
+        "sampled_data": f"the sampled-data margin needs a decay of at least "
+                        f"{-math.log(1 - spec.margins.spectral_radius) / spec.dt:.3g} 1/s at dt = {spec.dt:g} s",
+    }
+    summary = (f"No (k1, k2) in any of the {len(slices)} convex slices over (a1, a2) meets the limits together: "
+               + "; ".join(parts[c] for c in conflicts if c in parts) + ".")
     return DesignInfeasibleError(summary, conflicts, tuple(relax),
                                  {"elastic_slacks": best or {}, "slice": best_slice, "u_d_feasible_below": ud_ok})
 
@@ -309,25 +318,35 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     t0 = time.perf_counter()
     prob = ShootingProblem(spec, objective, warm=warm)
     runs: list[NLPResult] = []
-    res, xs = prob.solve()
-    runs.append(res)
-    best_params = res.params if res.success else None
-    best_x = xs if res.success else None
+    best_params: dict[str, float] | None = None
+    best_x = None
     if objective == "settling":
+        # Settling time by a descending search: the band is a bound on the shooting states from time T on,
+        # so each step only changes variable bounds. Start just below the warm start, shrink while feasible,
+        # then bisect once between the last feasible and the first infeasible T.
         hi = min(warm_settle, horizon - 5 * spec.dt)
-        if res.success:
-            hi = min(hi, float(max(_settle_all(res.params, spec, horizon))))
         lo = 0.0
+        T = 0.95 * hi
         for _ in range(6):
-            if hi - lo <= 0.5:
-                break
-            mid = lo + 0.7 * (hi - lo)  # the answer is usually near the warm start: search from above
-            r, x_new = prob.solve(best_x, settle_by=mid)
+            r, x_new = prob.solve(best_x, settle_by=T)
             runs.append(r)
             if r.success:
-                best_params, best_x, hi = r.params, x_new, mid
+                best_params, best_x, hi = r.params, x_new, T
+                if lo > 0:
+                    break
+                T = 0.9 * T
             else:
-                lo = mid
+                lo = T
+                if best_params is None:
+                    break
+                T = (lo + hi) / 2
+                if hi - lo <= 0.5:
+                    break
+    if best_params is None:
+        res, xs = prob.solve()
+        runs.append(res)
+        if res.success:
+            best_params, best_x = res.params, xs
     timing["casadi"] = time.perf_counter() - t0
 
     # --- candidate and numeric re-check ----------------------------------------------------------------------
@@ -355,7 +374,14 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
 
     t0 = time.perf_counter()
     paper = load_gains("paper")
+    # sensitivity: the 2 % settling time is discontinuous where an overshoot touches the band, so report it
+    # also under random +-1 % perturbations of (k1, k2, a1, a2) (seeded)
+    prng = np.random.default_rng(seed)
+    f = 1 + prng.uniform(-0.01, 0.01, (4, 32))
+    pert = SimpleNamespace(k1=g.k1 * f[0], k2=g.k2 * f[1], a1=g.a1 * f[2], a2=g.a2 * f[3], k=g.k + 0 * f[0], u_d=g.u_d)
+    pert_ts = np.max([settling_time(pert, z0, spec.dt, spec.band, 3 * horizon) for z0 in spec.worst_states], axis=0)
     settle = {"tuned": _settle_all(g, spec, 3 * horizon), "warm_start": warm_settle,
+              "tuned_perturbed_1pct": {"max": float(np.max(pert_ts)), "median": float(np.median(pert_ts)), "samples": 32},
               "paper": _settle_all(paper.replace(u_d=spec.u_d), spec, 300.0),
               "worst_states": [list(z) for z in spec.worst_states], "band": list(spec.band), "dt": spec.dt}
     timing["simulation"] += time.perf_counter() - t0
@@ -388,6 +414,7 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
         "active_constraints": active,
         "constraints": {n: c.to_dict() for n, c in cons.items()},
         "settling_s": {"tuned_worst": max(settle["tuned"]), "paper_worst": max(settle["paper"]),
+                       "tuned_perturbed_1pct_max": settle["tuned_perturbed_1pct"]["max"],
                        "band_x_m": spec.band[0], "band_phi_rad": spec.band[1]},
         "solvers": {
             "cvxpy": {"solver": cs.solver, "slices": len(slices), "optimal": len(ok), "seconds": round(timing["cvxpy"], 4),
