@@ -3,8 +3,13 @@
 Layer 2: robot profiles, gain sets for a robot, the controller stack and the tuners.
 """
 
+from .errors import DesignInfeasibleError
 from .interface import MODES, BatchController, Command, Observation, TrueStateController, saturate
 from .robot import OdometryModel, RobotProfile, SonarRing, builtin_robots, load_robot, robot_from_dict
+from .task import Margins, Task, builtin_tasks, load_task, task_from_dict
+from .tuning import TuneResult, load_gains_for, tune_gains, write_gains
 
 __all__ = [
-    "MODES", "BatchController", "Command", "Observation", "TrueStateController", "saturate","OdometryModel", "RobotProfile", "SonarRing", "builtin_robots", "load_robot", "robot_from_dict"]
+    "MODES", "BatchController", "Command", "Observation", "TrueStateController", "saturate","OdometryModel", "RobotProfile", "SonarRing", "builtin_robots", "load_robot", "robot_from_dict",
+    "DesignInfeasibleError", "Margins", "Task", "TuneResult", "builtin_tasks", "load_gains_for", "load_task", "task_from_dict",
+    "tune_gains", "write_gains"]
