@@ -53,10 +53,14 @@ def _print_result(res: Any) -> None:
             print(f"  {c.id:<28} {'holds' if c.holds else 'FAILS':<6} margin {m:>10}  {c.method}")
     st = res.settling
     x0, p0 = sp.worst_states[0]
-    print(f"\n2 % settling of the sampled nonlinear loop (dt = {sp.dt:g} s) from x_tilde = {x0:.3g} m, phi = {math.degrees(p0):.3g} deg"
-          f" (band |x| <= {st['band'][0]:.3g} m, |phi| <= {math.degrees(st['band'][1]):.3g} deg):")
+    band = f"|x_tilde| <= {st['band'][0]:.3g} m" + (f", |phi| <= {math.degrees(st['band'][1]):.3g} deg" if st["settle_on"] == "state" else "")
+    print(f"\n{100 * sp.task.settle_tol:g} % settling of the sampled nonlinear loop (dt = {sp.dt:g} s) from x_tilde = {x0:.3g} m, "
+          f"phi = {math.degrees(p0):.3g} deg (band {band}):")
     print(f"  tuned {max(st['tuned']):.1f} s, paper's gains {max(st['paper']):.1f} s "
           f"({max(st['paper']) / max(st['tuned']):.2f}x faster); best convex slice {st['warm_start']:.1f} s")
+    other = "state" if st["settle_on"] == "x_tilde" else "x_tilde"
+    print(f"  (tuned with the band on {'the whole state, |phi| <= 2 % of the validity angle too' if other == 'state' else 'x_tilde only'}: "
+          f"{max(st['tuned_settle_on_' + other]):.1f} s)")
     pp = st["tuned_perturbed_1pct"]
     print(f"  tuned gains perturbed by +-1 % ({pp['samples']} samples): median {pp['median']:.1f} s, worst {pp['max']:.1f} s")
 

@@ -147,9 +147,15 @@ class DesignSpec:
 
     @property
     def band(self) -> tuple[float, float]:
-        """Settling band ``(|x_tilde|, |phi|)``: ``settle_tol`` of the envelope's x and of the validity angle."""
+        """Settling band ``(|x_tilde|, |phi|)``: ``settle_tol`` of the envelope's x and (``settle_on = "state"``)
+        of the validity angle; with ``settle_on = "x_tilde"`` the phi band is pi (no condition)."""
+        return self.band_for(self.task.settle_on)
+
+    def band_for(self, settle_on: str) -> tuple[float, float]:
+        """The settling band for ``settle_on`` in ``{"x_tilde", "state"}``."""
         tol = self.task.settle_tol
-        return tol * (self.x0 if self.x0 > 0 else self.clearance), tol * self.validity_angle
+        xb = tol * (self.x0 if self.x0 > 0 else self.clearance)
+        return xb, (tol * self.validity_angle if settle_on == "state" else math.pi)
 
     def limits(self):
         """The analysis :class:`~corridornav.analysis.limits.Limits` of this design."""

@@ -96,8 +96,11 @@ class Task:
         Turn rate reserved for the avoidance term of eq. (11); the avoidance constants of the tuned
         set are scaled so that ``max|omega_p| <= avoidance_allowance``.
     settle_tol : float
-        Band of the settling time: ``|x_tilde| <= settle_tol envelope_x`` and
-        ``|phi| <= settle_tol validity_angle``.
+        Band of the settling time: ``|x_tilde| <= settle_tol envelope_x`` (and, with ``settle_on = "state"``,
+        ``|phi| <= settle_tol validity_angle``).
+    settle_on : {"x_tilde", "state"}
+        What must stay in the band: the lateral error (the output of the corridor task, default) or the
+        whole state.
     horizon : float, s
         Horizon of the shooting problem and of the settling simulation.
     margins : Margins
@@ -113,6 +116,7 @@ class Task:
     envelope_phi: float = 0.0
     avoidance_allowance: float = 0.30
     settle_tol: float = 0.02
+    settle_on: str = "x_tilde"
     horizon: float = 30.0
     margins: Margins = field(default_factory=Margins)
     description: str = ""
@@ -141,6 +145,8 @@ class Task:
         if tol >= 1:
             raise ConfigError(f"Task.settle_tol: expected a fraction in (0, 1), got {tol!r}")
         check_number(self.horizon, "Task.horizon", unit="s", positive=True)
+        if self.settle_on not in ("x_tilde", "state"):
+            raise ConfigError(f"Task.settle_on: expected 'x_tilde' or 'state', got {self.settle_on!r}")
         if not isinstance(self.margins, Margins):
             raise ConfigError(f"Task.margins: expected a Margins, got {type(self.margins).__name__}")
 
@@ -199,6 +205,7 @@ class Task:
         d["envelope_phi_deg"] = math.degrees(self.envelope_phi)
         d["avoidance_allowance"] = self.avoidance_allowance
         d["settle_tol"] = self.settle_tol
+        d["settle_on"] = self.settle_on
         d["horizon"] = self.horizon
         m = self.margins
         d["margins"] = {"turn_rate": m.turn_rate, "wheel_speed": m.wheel_speed, "forward_motion": m.forward_motion,
@@ -208,7 +215,7 @@ class Task:
 
 
 _TOP = ("name", "description", "corridor_width", "wall_distance", "u_d", "u_d_max", "envelope_x", "envelope_phi_deg",
-        "avoidance_allowance", "settle_tol", "horizon", "margins")
+        "avoidance_allowance", "settle_tol", "settle_on", "horizon", "margins")
 _MARGINS = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity_deg", "spectral_radius", "chatter")
 
 
@@ -253,6 +260,10 @@ def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
                                                        nonnegative=True))
     if "settle_tol" in data:
         kw["settle_tol"] = check_number(data["settle_tol"], "task.settle_tol", positive=True)
+    if "settle_on" in data:
+        if data["settle_on"] not in ("x_tilde", "state"):
+            raise ConfigError(f"task.settle_on: expected \"x_tilde\" or \"state\", got {data['settle_on']!r}")
+        kw["settle_on"] = data["settle_on"]
     if "margins" in data:
         m = data["margins"]
         if not isinstance(m, dict):

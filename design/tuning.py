@@ -380,7 +380,10 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     f = 1 + prng.uniform(-0.01, 0.01, (4, 32))
     pert = SimpleNamespace(k1=g.k1 * f[0], k2=g.k2 * f[1], a1=g.a1 * f[2], a2=g.a2 * f[3], k=g.k + 0 * f[0], u_d=g.u_d)
     pert_ts = np.max([settling_time(pert, z0, spec.dt, spec.band, 3 * horizon) for z0 in spec.worst_states], axis=0)
-    settle = {"tuned": _settle_all(g, spec, 3 * horizon), "warm_start": warm_settle,
+    other = "state" if task.settle_on == "x_tilde" else "x_tilde"
+    settle = {"tuned": _settle_all(g, spec, 3 * horizon), "warm_start": warm_settle, "settle_on": task.settle_on,
+              f"tuned_settle_on_{other}": [float(settling_time(g, z0, spec.dt, spec.band_for(other), 3 * horizon))
+                                           for z0 in spec.worst_states],
               "tuned_perturbed_1pct": {"max": float(np.max(pert_ts)), "median": float(np.median(pert_ts)), "samples": 32},
               "paper": _settle_all(paper.replace(u_d=spec.u_d), spec, 300.0),
               "worst_states": [list(z) for z in spec.worst_states], "band": list(spec.band), "dt": spec.dt}
