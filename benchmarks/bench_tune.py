@@ -98,14 +98,16 @@ def main() -> None:
     ts_grid, best, nfeas = naive_grid(sp)
     t_grid = time.perf_counter() - t0
     print(f"naive grid (6561 combos, {nfeas} pass the closed-form limits, numpy batch): {t_grid:.3f} s, best settling "
-          f"{ts_grid:.1f} s  -> tune_gains is {t_grid / med['total']:.2f}x the speed, settles {ts_grid / max(r.settling['tuned']):.2f}x faster")
+          f"{ts_grid:.1f} s  -> peer time / tune_gains time = {t_grid / med['total']:.2f}; tune_gains' design settles "
+          f"{ts_grid / max(r.settling['tuned']):.2f}x faster (and is re-checked rigorously; the grid is not)")
     warm = r.gains.provenance["solvers"]["cvxpy"]["warm_start"]
     ws = next(s for s in r.slices if s.a1 == warm["a1"] and s.a2 == warm["a2"])
     t0 = time.perf_counter()
     ts_sc, nfev, feas = scipy_cobyla(sp, {"k1": ws.k1, "k2": ws.k2, "a1": ws.a1, "a2": ws.a2})
     t_sc = time.perf_counter() - t0
     print(f"scipy COBYLA on the measured settling time from the same warm start: {t_sc:.3f} s ({nfev} simulations), "
-          f"settling {ts_sc:.1f} s, feasible {feas}  -> tune_gains is {t_sc / med['total']:.2f}x the speed")
+          f"settling {ts_sc:.1f} s, feasible {feas}  -> peer time / tune_gains time = {t_sc / med['total']:.2f}; tune_gains' "
+          f"design settles {ts_sc / max(r.settling['tuned']):.2f}x faster")
 
 
 if __name__ == "__main__":

@@ -316,7 +316,9 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
 
     # --- CasADi: multiple shooting ---------------------------------------------------------------------------
     t0 = time.perf_counter()
-    prob = ShootingProblem(spec, objective, warm=warm)
+    # the settling search makes several short solves (an infeasible T is abandoned after 0.3 s of CPU);
+    # the other objectives make one solve that may need a few hundred iterations
+    prob = ShootingProblem(spec, objective, warm=warm, **({} if objective == "settling" else {"max_iter": 400, "max_cpu_time": 5.0}))
     runs: list[NLPResult] = []
     best_params: dict[str, float] | None = None
     best_x = None
