@@ -98,6 +98,9 @@ class Task:
     settle_tol : float
         Band of the settling time: ``|x_tilde| <= settle_tol envelope_x`` (and, with ``settle_on = "state"``,
         ``|phi| <= settle_tol validity_angle``).
+    robustness : float
+        Relative gain error the settling design must tolerate: the shooting problem also simulates
+        ``(k1, k2, a1, a2)`` scaled by ``(1 -+ d, 1 +- d, 1 +- d, 1 -+ d)`` and keeps them in the band (0: off).
     settle_on : {"x_tilde", "state"}
         What must stay in the band: the lateral error (the output of the corridor task, default) or the
         whole state.
@@ -117,7 +120,8 @@ class Task:
     avoidance_allowance: float = 0.30
     settle_tol: float = 0.02
     settle_on: str = "x_tilde"
-    horizon: float = 30.0
+    robustness: float = 0.01
+    horizon: float = 25.0
     margins: Margins = field(default_factory=Margins)
     description: str = ""
 
@@ -145,6 +149,9 @@ class Task:
         if tol >= 1:
             raise ConfigError(f"Task.settle_tol: expected a fraction in (0, 1), got {tol!r}")
         check_number(self.horizon, "Task.horizon", unit="s", positive=True)
+        r = check_number(self.robustness, "Task.robustness", nonnegative=True)
+        if r >= 0.5:
+            raise ConfigError(f"Task.robustness: expected a fraction below 0.5, got {r!r}")
         if self.settle_on not in ("x_tilde", "state"):
             raise ConfigError(f"Task.settle_on: expected 'x_tilde' or 'state', got {self.settle_on!r}")
         if not isinstance(self.margins, Margins):
@@ -206,6 +213,7 @@ class Task:
         d["avoidance_allowance"] = self.avoidance_allowance
         d["settle_tol"] = self.settle_tol
         d["settle_on"] = self.settle_on
+        d["robustness"] = self.robustness
         d["horizon"] = self.horizon
         m = self.margins
         d["margins"] = {"turn_rate": m.turn_rate, "wheel_speed": m.wheel_speed, "forward_motion": m.forward_motion,
@@ -215,7 +223,7 @@ class Task:
 
 
 _TOP = ("name", "description", "corridor_width", "wall_distance", "u_d", "u_d_max", "envelope_x", "envelope_phi_deg",
-        "avoidance_allowance", "settle_tol", "settle_on", "horizon", "margins")
+        "avoidance_allowance", "settle_tol", "settle_on", "robustness", "horizon", "margins")
 _MARGINS = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity_deg", "spectral_radius", "chatter")
 
 
@@ -258,6 +266,8 @@ def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
     if "envelope_phi_deg" in data:
         kw["envelope_phi"] = math.radians(check_number(data["envelope_phi_deg"], "task.envelope_phi_deg", unit="deg",
                                                        nonnegative=True))
+    if "robustness" in data:
+        kw["robustness"] = check_number(data["robustness"], "task.robustness", nonnegative=True)
     if "settle_tol" in data:
         kw["settle_tol"] = check_number(data["settle_tol"], "task.settle_tol", positive=True)
     if "settle_on" in data:

@@ -83,7 +83,7 @@ class ShootingProblem:
     different settling bands (only variable bounds change, so the Ipopt instance is reused)."""
 
     def __init__(self, spec: DesignSpec, objective: str = "settling", horizon: float | None = None, max_iter: int = 80,
-                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.3) -> None:
+                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.25) -> None:
         import casadi as ca
 
         if objective not in OBJECTIVES:
@@ -95,7 +95,12 @@ class ShootingProblem:
         dt = spec.dt
         H = spec.task.horizon if horizon is None else horizon
         N = int(math.ceil(H / dt))
-        S = len(spec.worst_states)
+        # scenarios: every worst state with the nominal constants and, when the task asks for robustness d,
+        # with (k1, k2, a1, a2) scaled by (1-d, 1+d, 1+d, 1-d) (more overshoot) and (1+d, 1-d, 1-d, 1+d) (slower)
+        d = spec.task.robustness
+        mults = [(1.0, 1.0, 1.0, 1.0)] + ([(1 - d, 1 + d, 1 + d, 1 - d), (1 + d, 1 - d, 1 - d, 1 + d)] if d > 0 else [])
+        self.scenarios = [(z0, f) for z0 in spec.worst_states for f in mults]
+        S = len(self.scenarios)
         xb, pb = spec.band
         r_fix = 1.0 - m.spectral_radius - eps
         ud_lo, ud_hi = (spec.u_d, spec.u_d)
@@ -142,8 +147,10 @@ class ShootingProblem:
         J = 0
         tgrid = np.arange(N + 1) * dt
         for s, Z in enumerate(Zs):
-            add(ca.vec(Z[:, 1:] - FN(Z[:, :-1], ca.repmat(P, 1, N))), 0.0, 0.0)  # shooting
-            om = WN(Z, ca.repmat(P, 1, N + 1))
+            f = self.scenarios[s][1]
+            Pf = ca.vertcat(P[0] * f[0], P[1] * f[1], P[2] * f[2], P[3] * f[3], P[4], P[5])
+            add(ca.vec(Z[:, 1:] - FN(Z[:, :-1], ca.repmat(Pf, 1, N))), 0.0, 0.0)  # shooting
+            om = WN(Z, ca.repmat(Pf, 1, N + 1))
             add(ca.vec(om[1:] - om[:-1]), -dwb, dwb)  # no_chatter along the trajectory
             e = (Z[0, :] / xb) ** 2 + (Z[1, :] / pb) ** 2
             if objective == "settling":
@@ -163,7 +170,7 @@ class ShootingProblem:
         ubx = [big, big, big, big, big, ud_hi, r_fix]
         warm = warm or {"k1": 0.1, "k2": 0.5, "a1": 0.5, "a2": 1.0, "k": 0.0}
         x0w = [warm["k1"], warm["k2"], warm["a1"], warm["a2"], warm.get("k", 0.0), warm.get("u_d", spec.u_d), r_fix]
-        for z0 in spec.worst_states:
+        for z0, _f in self.scenarios:
             lbs = np.tile([-spec.clearance, -th], N + 1)
             ubs = np.tile([spec.clearance, th], N + 1)
             lbs[:2] = ubs[:2] = z0
@@ -172,8 +179,8 @@ class ShootingProblem:
         # warm trajectories: simulate the warm constants
         from .constraints import simulate_sampled
 
-        wg = SimpleNamespace(k1=x0w[0], k2=x0w[1], a1=x0w[2], a2=x0w[3], k=x0w[4], u_d=x0w[5])
-        for z0 in spec.worst_states:
+        for z0, f in self.scenarios:
+            wg = SimpleNamespace(k1=x0w[0] * f[0], k2=x0w[1] * f[1], a1=x0w[2] * f[2], a2=x0w[3] * f[3], k=x0w[4], u_d=x0w[5])
             X, Ph, _ = simulate_sampled(wg, z0, dt, N)
             Zw = np.vstack([X, Ph])
             Zw[0] = np.clip(Zw[0], -spec.clearance, spec.clearance)
@@ -181,7 +188,7 @@ class ShootingProblem:
             x0w += Zw.T.reshape(-1).tolist()
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
                 "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5,
-                "ipopt.max_cpu_time": max_cpu_time}
+                "ipopt.max_cpu_time": max_cpu_time * len(mults)}
         self._nlp, self._opts = {"x": wvec, "f": J, "g": gvec}, opts
         self._solvers: dict[int, Any] = {}
         self.solver = ca.nlpsol("tune", "ipopt", self._nlp, opts)
