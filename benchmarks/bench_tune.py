@@ -93,7 +93,17 @@ def main() -> None:
     print(f"corridornav tune_gains (pioneer-2dx, paper-corridor), median of {args.repeat}:")
     print(f"  total {med['total']:.3f} s = cvxpy {med['cvxpy']:.3f} + casadi {med['casadi']:.3f} + re-check {med['recheck']:.3f} "
           f"+ simulation {med['simulation']:.3f} (target < 2 s)")
-    print(f"  settling {max(r.settling['tuned']):.1f} s (paper's gains {max(r.settling['paper']):.1f} s)")
+    print(f"  settling {max(r.settling['tuned']):.1f} s (paper's gains {max(r.settling['paper']):.1f} s); under +-1 % gain "
+          f"perturbations worst {r.settling['tuned_perturbed_1pct']['max']:.1f} s")
+    rows0 = [tune_gains(robot, task.replace(robustness=0.0)).timing for _ in range(args.repeat)]
+    r0 = tune_gains(robot, task.replace(robustness=0.0))
+    med0 = {k: float(np.median([t[k] for t in rows0])) for k in rows0[0]}
+    print(f"same without the robustness scenarios (robustness = 0): total {med0['total']:.3f} s = cvxpy {med0['cvxpy']:.3f} + "
+          f"casadi {med0['casadi']:.3f} + re-check {med0['recheck']:.3f} + simulation {med0['simulation']:.3f}; settling "
+          f"{max(r0.settling['tuned']):.1f} s, perturbed worst {r0.settling['tuned_perturbed_1pct']['max']:.1f} s")
+    import os
+
+    print(f"(load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores)")
     t0 = time.perf_counter()
     ts_grid, best, nfeas = naive_grid(sp)
     t_grid = time.perf_counter() - t0

@@ -100,7 +100,8 @@ class Task:
         ``|phi| <= settle_tol validity_angle``).
     robustness : float
         Relative gain error the settling design must tolerate: the shooting problem also simulates
-        ``(k1, k2, a1, a2)`` scaled by ``(1 -+ d, 1 +- d, 1 +- d, 1 -+ d)`` and keeps them in the band (0: off).
+        ``(k1, k2, a1, a2)`` scaled by ``(1 - d, 1 + d, 1 + d, 1 - d)`` (less damping, more stiffness: the
+        direction that enlarges the overshoot) and keeps that trajectory in the band too (0: off).
     settle_on : {"x_tilde", "state"}
         What must stay in the band: the lateral error (the output of the corridor task, default) or the
         whole state.

@@ -96,9 +96,10 @@ class ShootingProblem:
         H = spec.task.horizon if horizon is None else horizon
         N = int(math.ceil(H / dt))
         # scenarios: every worst state with the nominal constants and, when the task asks for robustness d,
-        # with (k1, k2, a1, a2) scaled by (1-d, 1+d, 1+d, 1-d) (more overshoot) and (1+d, 1-d, 1-d, 1+d) (slower)
+        # with (k1, k2, a1, a2) scaled by (1-d, 1+d, 1+d, 1-d): less damping and more stiffness, the direction
+        # that enlarges the overshoot (which is what makes the 2 % settling time jump)
         d = spec.task.robustness
-        mults = [(1.0, 1.0, 1.0, 1.0)] + ([(1 - d, 1 + d, 1 + d, 1 - d), (1 + d, 1 - d, 1 - d, 1 + d)] if d > 0 else [])
+        mults = [(1.0, 1.0, 1.0, 1.0)] + ([(1 - d, 1 + d, 1 + d, 1 - d)] if d > 0 else [])
         self.scenarios = [(z0, f) for z0 in spec.worst_states for f in mults]
         S = len(self.scenarios)
         xb, pb = spec.band

@@ -306,7 +306,7 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     batch = SimpleNamespace(k1=np.array([s.k1 for s in ok]), k2=np.array([s.k2 for s in ok]), a1=np.array([s.a1 for s in ok]),
                             a2=np.array([s.a2 for s in ok]), k=np.zeros(len(ok)), u_d=spec.u_d)
     d = task.robustness  # the same perturbed scenarios as the shooting problem (see tune_nlp)
-    mults = [(1.0, 1.0, 1.0, 1.0)] + ([(1 - d, 1 + d, 1 + d, 1 - d), (1 + d, 1 - d, 1 - d, 1 + d)] if d > 0 else [])
+    mults = [(1.0, 1.0, 1.0, 1.0)] + ([(1 - d, 1 + d, 1 + d, 1 - d)] if d > 0 else [])
     ts = np.max([settling_time(SimpleNamespace(k1=batch.k1 * f[0], k2=batch.k2 * f[1], a1=batch.a1 * f[2], a2=batch.a2 * f[3],
                                                k=batch.k, u_d=batch.u_d), z0, spec.dt, spec.band, 3 * horizon)
                  for z0 in spec.worst_states for f in mults], axis=0)

@@ -93,6 +93,9 @@ def test_tuned_meets_done_when(tuned, spec):
     paper = max(tuned.settling["paper"])
     ts = max(tuned.settling["tuned"])
     assert ts * 2.5 <= paper  # at least 2.5x faster than the paper's gains from the worst envelope state
+    assert ts * 2.5 <= 47.0  # and than the figure for them (47 s; our simulation gives more, k = 0.3)
+    # robust to +-1 % gain errors (the robustness scenarios of the shooting problem)
+    assert tuned.settling["tuned_perturbed_1pct"]["max"] <= 1.25 * ts
     assert all(c.holds for c in tuned.constraints.values())
     assert all(c.holds for c in tuned.claims)
     assert {c.id for c in tuned.claims} >= {"omega_bound_with_avoidance", "turn_rate_limit", "wheel_speed_bound",
