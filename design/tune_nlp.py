@@ -104,10 +104,7 @@ class ShootingProblem:
         S = len(self.scenarios)
         xb, pb = spec.band
         r_fix = 1.0 - m.spectral_radius - eps
-        ud_lo, ud_hi = (spec.u_d, spec.u_d)
-        if spec.task.maximise_speed:
-            ud_hi = spec.task.u_d_max if spec.task.u_d_max is not None else spec.wheel_speed_max
-            ud_lo = min(0.05, ud_hi)
+        ud_lo, ud_hi = (spec.u_d, spec.u_d)  # u_d is fixed here (a maximised u_d is chosen by the tuner first)
         self.N, self.S, self.dt = N, S, dt
         Ps = ca.SX.sym("p", 6)
         nss = SimpleNamespace(**{n: Ps[i] for i, n in enumerate(_NAMES)})
@@ -199,7 +196,7 @@ class ShootingProblem:
         self.build_seconds = time.perf_counter() - t_build
 
     def solve(self, x_init: np.ndarray | None = None, settle_by: float | None = None,
-              max_iter: int | None = None) -> tuple[NLPResult, np.ndarray]:
+              max_iter: int | None = None, cpu_factor: float = 1.0) -> tuple[NLPResult, np.ndarray]:
         """One Ipopt solve; ``settle_by`` (s) adds the band ``|x| <= xb, |phi| <= pb`` from that time on.
 
         Returns the result and the full primal vector (to warm-start the next solve).
@@ -217,7 +214,7 @@ class ShootingProblem:
                 ubx[idx + 1] = np.minimum(ubx[idx + 1], pb)
         x0 = self.x_warm if x_init is None else np.clip(x_init, lbx, ubx)
         t0 = time.perf_counter()
-        solver = self.solver if max_iter is None else self._limited(max_iter)
+        solver = self.solver if (max_iter is None and cpu_factor == 1.0) else self._limited(max_iter, cpu_factor)
         sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         secs = time.perf_counter() - t0
         st = solver.stats()
@@ -230,12 +227,18 @@ class ShootingProblem:
                         objective=float(sol["f"]), trajectories=trajs)
         return res, xs
 
-    def _limited(self, max_iter: int) -> Any:
+    def _limited(self, max_iter: int | None, cpu_factor: float) -> Any:
+        """A solver with other iteration / CPU limits (built once per setting; an MX build takes ~0.1 s)."""
         import casadi as ca
 
-        if max_iter not in self._solvers:
-            self._solvers[max_iter] = ca.nlpsol("tune_limited", "ipopt", self._nlp, {**self._opts, "ipopt.max_iter": max_iter})
-        return self._solvers[max_iter]
+        key = (max_iter, cpu_factor)
+        if key not in self._solvers:
+            opts = dict(self._opts)
+            if max_iter is not None:
+                opts["ipopt.max_iter"] = max_iter
+            opts["ipopt.max_cpu_time"] = self._opts["ipopt.max_cpu_time"] * cpu_factor
+            self._solvers[key] = ca.nlpsol("tune_limited", "ipopt", self._nlp, opts)
+        return self._solvers[key]
 
 
 def solve_nlp(spec: DesignSpec, warm: dict[str, float], objective: str = "settling", horizon: float | None = None,

@@ -225,6 +225,8 @@ def _largest_feasible_ud(spec: DesignSpec) -> float | None:
         return any(cs.solve(a1, a2).ok for a1 in A1_GRID[::2] for a2 in A2_GRID[::2])
 
     lo, hi = 0.0, spec.u_d
+    if feasible(hi):
+        return hi
     if not feasible(hi * 1e-3 + 1e-9) and not feasible(hi / 2):
         return None
     lo = hi / 2 if feasible(hi / 2) else hi * 1e-3
@@ -288,6 +290,17 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     task = load_task("paper-corridor") if task is None else task
     t_all = time.perf_counter()
     spec = resolve_spec(robot, task)
+    speed_note: dict[str, Any] = {}
+    if task.maximise_speed:
+        # largest u_d for which some convex slice meets the linear limits (bisection), then 2 % below it
+        u_lim = _largest_feasible_ud(spec)
+        if u_lim is None:
+            _a_priori(resolve_spec(robot, task, u_d=0.05 * spec.u_d))
+            raise _diagnose_slices(resolve_spec(robot, task, u_d=0.05 * spec.u_d),
+                                   ConvexSlices(resolve_spec(robot, task, u_d=0.05 * spec.u_d)).grid(A1_GRID, A2_GRID))
+        u_use = u_lim if u_lim >= spec.u_d else 0.98 * u_lim
+        speed_note = {"maximised": True, "u_d_upper": spec.u_d, "u_d_largest_feasible": u_lim, "u_d_used": u_use}
+        spec = resolve_spec(robot, task, u_d=u_use)
     _a_priori(spec)
     timing = {"cvxpy": 0.0, "casadi": 0.0, "recheck": 0.0, "simulation": 0.0}
 
@@ -334,7 +347,8 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
         lo = 0.0
         T = 0.95 * hi
         for _ in range(6):
-            r, x_new = prob.solve(best_x, settle_by=T)
+            # the first T (just below the warm start) is expected feasible: give it a longer CPU budget
+            r, x_new = prob.solve(best_x, settle_by=T, cpu_factor=1.0 if best_params is not None else 2.0)
             runs.append(r)
             if r.success:
                 best_params, best_x, hi = r.params, x_new, T
@@ -363,13 +377,19 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     candidates.append(("cvxpy-slice", _gainset(warm, spec, gname)))
     chosen = None
     failures: dict[str, list[str]] = {}
+    passing = []
     for src, g in candidates:
         cons = evaluate_constraints(g, spec)
         bad = [n for n, c in cons.items() if not c.holds]
-        if not bad:
-            chosen = (src, g, cons)
-            break
-        failures[src] = bad
+        if bad:
+            failures[src] = bad
+        else:
+            passing.append((src, g, cons))
+    if passing:
+        chosen = passing[0]
+        if objective == "settling" and len(passing) > 1:
+            # Ipopt is local and the settling search may stop early: keep whichever passing design settles first
+            chosen = min(passing, key=lambda c: max(_settle_all(c[1], spec, 3 * horizon)))
     if chosen is None:
         bad_all = sorted({b for v in failures.values() for b in v})
         raise DesignInfeasibleError(
@@ -420,6 +440,7 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
         "robot": robot.name,
         "task": task.to_dict(),
         "objective": objective,
+        **({"speed": speed_note} if speed_note else {}),
         "active_constraints": active,
         "constraints": {n: c.to_dict() for n, c in cons.items()},
         "settling_s": {"tuned_worst": max(settle["tuned"]), "paper_worst": max(settle["paper"]),

@@ -217,3 +217,19 @@ def test_bad_objective_and_task_errors():
         tune_gains(load_robot("pioneer-2dx"), objective="fastest")
     with pytest.raises(ValueError, match="Task: expected exactly one of corridor_width"):
         Task(corridor_width=1.4, wall_distance=0.5)
+
+
+def test_maximised_speed_is_the_largest_feasible(tmp_path):
+    task = load_task("paper-corridor").replace(u_d=None, u_d_max=0.6)
+    res = tune_gains(load_robot("pioneer-2dx"), task, recheck=False)
+    sp = res.gains.provenance["speed"]
+    assert sp["maximised"] and sp["u_d_used"] < 0.6
+    assert res.gains.u_d == pytest.approx(sp["u_d_used"])
+    assert all(c.holds for c in res.constraints.values())
+    # 5 % faster than the largest feasible speed: no convex slice is feasible any more (wheel speed binds)
+    from corridornav.design.tuning import A1_GRID, A2_GRID
+    from corridornav.design.tune_convex import turn_budget
+
+    fast = resolve_spec(load_robot("pioneer-2dx"), task, u_d=1.05 * sp["u_d_largest_feasible"])
+    cs = ConvexSlices(fast)
+    assert min(turn_budget(fast).values()) <= 0 or not any(cs.solve(a1, a2).ok for a1 in A1_GRID for a2 in A2_GRID)
