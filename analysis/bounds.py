@@ -119,7 +119,9 @@ def check_omega_bound(g: Any, limits: Limits) -> Claim:
     holds = bound <= wmax
     margin = float(wmax - bound)
     tight, res = omega_sup(g)
-    worst = {"x_tilde": res.argmax[0], "phi": res.argmax[1], "omega": float(law.law(res.argmax[0], res.argmax[1], g, NUMPY)[1])}
+    # for k = 0 the sup is approached as |x| -> inf (argmax x = inf): evaluate the law at a huge finite x instead
+    xw = res.argmax[0] if math.isfinite(res.argmax[0]) else math.copysign(1e12, res.argmax[0])
+    worst = {"x_tilde": res.argmax[0], "phi": res.argmax[1], "omega": float(law.law(xw, res.argmax[1], g, NUMPY)[1])}
     detail = (
         f"k1 + k2 u_d = {float(bound):.6g} rad/s against omega_max = {limits.omega_max:.6g} rad/s: margin {margin:+.4g} rad/s "
         f"(decided exactly). Each factor of eq. (8) is bounded symbolically: |phi|/(a1+|phi|) < 1, |x|/(a2+|x|) < 1, "
