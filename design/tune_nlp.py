@@ -215,7 +215,13 @@ class ShootingProblem:
         x0 = self.x_warm if x_init is None else np.clip(x_init, lbx, ubx)
         t0 = time.perf_counter()
         solver = self.solver if (max_iter is None and cpu_factor == 1.0) else self._limited(max_iter, cpu_factor)
-        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        try:
+            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        except RuntimeError as exc:  # a CasADi evaluation error is a failed solve, never a traceback for the user
+            msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "RuntimeError"
+            return (NLPResult(params={n: float(x0[i]) for i, n in enumerate(_NAMES)}, status=f"casadi_error: {msg[:120]}",
+                              success=False, seconds=time.perf_counter() - t0, build_seconds=self.build_seconds,
+                              iterations=-1, objective=math.nan), np.asarray(x0, float))
         secs = time.perf_counter() - t0
         st = solver.stats()
         xs = np.asarray(sol["x"]).ravel()
