@@ -106,7 +106,7 @@ def check_linearisation(gains: Any, limits: Limits) -> Claim:
               f"2 % settling ~ {lin.settling_2pct:.3g} s (slowest mode).")
     holds, margin = ok_c, float(np.min(-lin.poles.real))
     if limits.dt > 0:
-        Ad = sampled_matrix(gains, limits.dt)
+        Ad = sampled_matrix(gains, limits.dt, lin)
         rho = float(np.max(np.abs(np.linalg.eigvals(Ad))))
         dtmax = max_stable_dt(gains)
         ev.update({"dt": limits.dt, "spectral_radius": rho, "max_stable_dt": dtmax,
