@@ -139,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_show)
     from ._cli_sim import register as _register_sim; _register_sim(sub)
     from . import _cli_tune; _cli_tune.register(sub)  # noqa: E702
+    from . import _cli_design; _cli_design.register(sub)  # noqa: E702
     return p
 
 

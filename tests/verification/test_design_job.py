@@ -1,0 +1,68 @@
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from corridornav.cli import main
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "corridornav", *args], capture_output=True, text=True, timeout=900,
+                          cwd=cwd or tempfile.gettempdir())
+
+
+@pytest.mark.slow
+def test_design_default_writes_everything(tmp_path):
+    out = tmp_path / "out"
+    rc = main(["design", "--out", str(out), "--campaign", "8", "--quiet"])
+    names = {p.name for p in out.iterdir()}
+    assert {"gains.toml", "report.html", "report.md", "report.json", "runs"} <= names
+    data = json.loads((out / "report.json").read_text())
+    assert rc == (0 if data["all_hold"] else 1)
+    ids = [s["id"] for s in data["sections"]]
+    for sid in ("summary", "robot", "verdicts", "proof", "region", "linear", "simulation", "scenarios", "campaign",
+                "comparison", "reproduction"):
+        assert sid in ids
+    assert data["simulation"]["campaign"]["n"] == 8
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 5
+    assert not any(p.name.startswith(".corridornav-design-") for p in out.iterdir())  # staging removed
+    # the written gains verify with the CLI
+    r = run("verify", "--gains", str(out / "gains.toml"), "--json", str(tmp_path / "v.json"))
+    assert r.returncode in (0, 1), r.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["gains"]["name"] == data["gains"]["name"]
+
+
+def test_design_unknown_robot_exit_2(tmp_path):
+    r = run("design", "--robot", "no-such-robot", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "robot: expected a built-in name" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_design_unwritable_dir_exit_2():
+    # /proc refuses new directories even to root
+    r = run("design", "--out", "/proc/corridornav-test/out")
+    assert r.returncode == 2 and "expected a writable directory" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_design_out_is_a_file_exit_2(tmp_path):
+    f = tmp_path / "f"
+    f.write_text("x")
+    r = run("design", "--out", str(f))
+    assert r.returncode == 2 and "expected a directory, got the file" in r.stderr
+    assert f.read_text() == "x"
+
+
+def test_design_infeasible_exit_1_no_files(tmp_path):
+    text = Path(run("show", "robot", "pioneer-2dx").stdout)
+    robot = tmp_path / "slow.toml"
+    body = str(text).replace("omega_max = 1.0471975511965976", "omega_max = 0.05")
+    robot.write_text(body)
+    out = tmp_path / "o"
+    r = run("design", "--robot", str(robot), "--out", str(out), "--campaign", "0")
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "infeasible" in r.stderr and "omega_max" in r.stderr
+    assert not out.exists() or not any(out.iterdir())
