@@ -23,7 +23,7 @@ def _controller_factory(kind: str) -> Any:
     from corridornav.design import controller as mod
 
     def factory(gains: Any, robot: Any, scenario: Any) -> Any:
-        return mod.Controller(gains, robot, mode=scenario.mode, d_wall=scenario.d_wall)
+        return mod.Controller(gains, robot, mode=scenario.mode, d_wall=scenario.d_wall if scenario.mode != "corridor" else None)
 
     factory.__name__ = "Controller"
     return factory
