@@ -259,7 +259,17 @@ def simulate_batch(
     if len(set(sizes)) > 1:
         raise ConfigError(f"simulate_batch: inconsistent batch sizes from n / seeds / start_poses / gains: {sizes}")
     N = sizes[0] if sizes else 1
-    seed_list = [int(seeds) + i for i in range(N)] if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        seed_list = [int(seeds) + i for i in range(N)]
+    else:
+        seed_list = []
+        for i, s in enumerate(seeds):
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)):
+                raise ConfigError(f"simulate.seeds[{i}]: expected a non-negative integer, got {s!r}")
+            seed_list.append(int(s))
+    bad_seed = [s for s in seed_list if s < 0]
+    if bad_seed:
+        raise ConfigError(f"simulate.seed: expected a non-negative integer, got {bad_seed[0]}")
     gains_list = _as_list(gains, N, GainSet, "simulate.gains")
     if start_poses is None:
         starts = np.repeat(scenario.start[None, :], N, axis=0)

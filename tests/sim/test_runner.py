@@ -160,6 +160,16 @@ def test_bad_input_names_the_field(pioneer, paper):
         SimOptions(n_sub=-1)
     with pytest.raises(ConfigError, match=r"simulate_batch: inconsistent batch sizes"):
         simulate_batch("paper-corridor-clear", pioneer, paper, n=2, seeds=[1, 2, 3])
+    with pytest.raises(ConfigError, match=r"simulate.seed: expected a non-negative integer, got -1"):
+        simulate("paper-corridor-clear", pioneer, paper, seed=-1)
+    with pytest.raises(ConfigError, match=r"simulate.seeds\[1\]: expected a non-negative integer, got 2.5"):
+        simulate_batch("paper-corridor-clear", pioneer, paper, seeds=[1, 2.5])
+    from dataclasses import replace
+
+    with pytest.raises(ConfigError, match=r"RobotProfile.sonar.transducer\[\d+\]: expected a pose inside the footprint"):
+        replace(pioneer, footprint_radius=0.15)
+    with pytest.raises(ConfigError, match=r"RobotProfile.dt: expected a positive number in s, got nan"):
+        replace(pioneer, dt=float("nan"))
     with pytest.raises(ConfigError, match=r"simulate.gains: expected a GainSet, got str"):
         simulate("paper-corridor-clear", pioneer, "paper")
 
