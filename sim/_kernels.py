@@ -391,7 +391,8 @@ def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, 
         _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit)
 
 
-def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit):
+def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit,
+                 n_active=None):
     """Integrate ``N`` robots over one control period in ``n_sub`` sub-steps.
 
     Parameters (all modified in place unless stated)
@@ -407,6 +408,9 @@ def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, cir
     enc : (N, 2) out: wheel rotation over the period times the nominal radius (what ideal encoders count), m.
     clear_min : (N,) out: the smallest footprint-centre clearance seen in the period (inf when not checked).
     hit : (N,) out: True where the robot collided in this period (it stops at its last free pose).
+    n_active : int, optional
+        Number of active robots (chooses the multi-threaded kernel from PARALLEL_MIN up).
     """
-    f = _plant_parallel if state.shape[0] >= PARALLEL_MIN else _plant_serial
+    n = state.shape[0] if n_active is None else n_active
+    f = _plant_parallel if n >= PARALLEL_MIN else _plant_serial
     f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, pose_fire, enc, clear_min, hit)

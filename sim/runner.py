@@ -458,7 +458,8 @@ def simulate_batch(
         gw = odo.ground_factors(np.concatenate([nd[:, :2], ud[:, :4]], axis=1))
         cmdv = np.ascontiguousarray(np.column_stack([u, w]))
         pf = np.zeros((N, len(trans), 3))
-        _kernels.plant_period(plant, cmdv, moving, gw, params, n_sub, sub, segs, circs, pf, enc, cmin, hit)
+        _kernels.plant_period(plant, cmdv, moving, gw, params, n_sub, sub, segs, circs, pf, enc, cmin, hit,
+                              n_active=int(moving.sum()))
         clear_a[k] = cmin - robot.footprint_radius
         enc_speed = odo.report(enc, dt)
         fresh = np.zeros((N, ns), dtype=bool)
@@ -479,7 +480,7 @@ def simulate_batch(
         if hit.any():
             for i in np.flatnonzero(hit):
                 p = plant[i, :3]
-                d_seg = np.array([_seg_dist(p[:2], s) for s in segs]) if len(segs) else np.zeros(0)
+                d_seg = _seg_dists(p[:2], segs)
                 d_c = np.hypot(circs[:, 0] - p[0], circs[:, 1] - p[1]) - circs[:, 2] if len(circs) else np.zeros(0)
                 d_all = np.concatenate([d_seg, d_c])
                 j = int(np.argmin(d_all))
@@ -536,11 +537,12 @@ def simulate_batch(
                        metrics=metrics, meta=meta, robot_meta=robot_meta)
 
 
-def _seg_dist(p: np.ndarray, s: np.ndarray) -> float:
-    a, b = s[:2], s[2:]
-    d = b - a
-    u = float(np.clip(np.dot(p - a, d) / np.dot(d, d), 0.0, 1.0))
-    return float(np.hypot(*(p - a - u * d)))
+def _seg_dists(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Distance from a point to each segment (M,)."""
+    a, d = segs[:, :2], segs[:, 2:] - segs[:, :2]
+    u = np.clip(np.einsum("ij,ij->i", p - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+    q = p - a - u[:, None] * d
+    return np.hypot(q[:, 0], q[:, 1])
 
 
 def simulate(
