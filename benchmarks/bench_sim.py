@@ -250,8 +250,9 @@ def main() -> None:
     print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, numpy {np.__version__}, "
           f"load average {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores "
           "(other jobs on the machine slow the multi-threaded parts)")
-    bench_ideal(a.quick)
+    # the full stack first: python-control / scipy leave BLAS worker threads that compete for the 2 cores
     bench_full(a.quick)
+    bench_ideal(a.quick)
     bench_raycast(a.quick)
     bench_memory(a.quick)
     bench_cli()
