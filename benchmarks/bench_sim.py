@@ -3,16 +3,17 @@
     python benchmarks/bench_sim.py [--quick]
 
 Prints:
-1. ideal-kinematics batch (the ROA sampler): 10,000 initial conditions over 67 s with
+1. full stack (16 sonars x 5 rays, firing schedule, specular limit, multipath, noise, odometry,
+   plant with sub-steps and collision checks, TrueStateController): 1,000 robots in paper-corridor
+   (and paper-corridor-clear), robot-steps per second and where the time goes;
+2. a single paper-corridor run;
+3. ideal-kinematics batch (the ROA sampler): 10,000 initial conditions over 67 s with
    :func:`corridornav.sim.simulate_ideal` against a python-control ``input_output_response`` loop
    on :func:`corridornav.analysis.closed_loop_nlsys` (default tolerances), time per trajectory and
    the max error of both against a tight ``solve_ivp`` reference;
-2. full stack (16 sonars x 5 rays, firing schedule, specular limit, multipath, noise, odometry,
-   plant with sub-steps and collision checks, TrueStateController): 1,000 robots in paper-corridor
-   (and paper-corridor-clear), robot-steps per second and where the time goes;
-3. a single paper-corridor run;
 4. the sonar ray cast: our kernel against a brute-force numpy broadcast and a plain Python loop;
-5. peak memory of the 1,000-robot batch (in a fresh process).
+5. peak memory of the 1,000-robot batch (in a fresh process);
+6. the CLI from a fresh shell.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def bench_ideal(quick: bool) -> None:
         err_pc = max(err_pc, float(np.max(np.abs(pc[i] - r))))
     per_ours = t_ours / n
     per_pc = t_pc / n_pc
-    print("1. ideal-kinematics batch (eq. 4, paper gains, 67 s, output every 0.1 s)")
+    print("3. ideal-kinematics batch (eq. 4, paper gains, 67 s, output every 0.1 s)")
     print(f"   simulate_ideal (numpy RK4, step 0.25 s): {n} trajectories in {t_ours:.3f} s = {per_ours * 1e6:.1f} us/trajectory, "
           f"max error {err_ours:.1e}")
     print(f"   python-control input_output_response loop (defaults): {per_pc * 1e3:.2f} ms/trajectory "
@@ -114,7 +115,7 @@ def bench_full(quick: bool) -> None:
     rng = np.random.default_rng(1)
     starts = np.column_stack([np.full(N, 0.6), rng.uniform(-0.3, 0.3, N), rng.uniform(-0.1, 0.1, N)])
     simulate_batch("paper-corridor", r, g, n=80, duration=1.0)  # JIT / cache load
-    print(f"2. full stack, {N} robots (16 sonars x 5 rays, Pioneer firing, specular, multipath, noise, dropouts, odometry,"
+    print(f"1. full stack, {N} robots (16 sonars x 5 rays, Pioneer firing, specular, multipath, noise, dropouts, odometry,"
           f" 10 plant sub-steps, collision checks, TrueStateController)")
     for name, dur in (("paper-corridor", None), ("paper-corridor-clear", 40.0 if quick else None)):
         t, b = _t(lambda name=name, dur=dur: simulate_batch(name, r, g, seeds=list(range(N)), start_poses=starts, duration=dur), repeat=2)
@@ -125,7 +126,7 @@ def bench_full(quick: bool) -> None:
                                                  duration=20.0))
     print("   where the time goes (paper-corridor-clear, 20 s, cProfile): " +
           ", ".join(f"{k} {100 * v:.0f} %" for k, v in brk) + ", rest: numpy glue and recording")
-    print("3. single run")
+    print("2. single run")
     simulate("paper-corridor-clear", r, g, duration=1.0)
     for name in ("paper-corridor", "paper-corridor-clear"):
         t, res = _t(lambda name=name: simulate(name, r, g, seed=0), repeat=3)
@@ -245,6 +246,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes (CI smoke run)")
     a = ap.parse_args()
+    import corridornav.sim  # noqa: F401  (sets OpenMP's passive wait policy before numba starts its threads)
     import numba
 
     print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, numpy {np.__version__}, "
