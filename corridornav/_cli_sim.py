@@ -10,14 +10,27 @@ from typing import Any
 
 __all__ = ["register"]
 
-CONTROLLERS = ("true", "estimated")
+CONTROLLERS = ("auto", "true", "estimated")
+
+
+def _have_estimator() -> bool:
+    try:
+        return importlib.util.find_spec("corridornav.design.controller") is not None
+    except ImportError:
+        return False
 
 
 def _controller_factory(kind: str) -> Any:
-    """None for the true-state controller, else a factory building the estimated-state Controller."""
+    """None for the true-state controller, else a factory building the estimated-state Controller.
+
+    ``auto`` is the estimated-state controller when ``corridornav.design.controller`` is installed,
+    else the true-state one.
+    """
+    if kind == "auto":
+        kind = "estimated" if _have_estimator() else "true"
     if kind == "true":
         return None
-    if importlib.util.find_spec("corridornav.design.controller") is None:
+    if not _have_estimator():
         raise ValueError("--controller: expected 'true' (the estimated-state controller, corridornav.design.controller, "
                          "is not available in this installation), got 'estimated'")
     from corridornav.design import controller as mod
@@ -89,9 +102,10 @@ def register(sub: Any) -> None:
     s.add_argument("--seed", type=int, default=0, help="seed of the sensor and odometry noise (default 0)")
     s.add_argument("--ideal-sensors", action="store_true", help="perfect sonar (no noise, specular limit, firing delay, "
                    "dropouts) and perfect odometry")
-    s.add_argument("--controller", choices=CONTROLLERS, default="true",
-                   help="'true': the law fed the true state; 'estimated': the sonar/odometry estimator with obstacle "
-                   "avoidance (corridornav.design.controller)")
+    s.add_argument("--controller", choices=CONTROLLERS, default="auto",
+                   help="'true': the law fed the true state (no obstacle avoidance); 'estimated': the sonar/odometry "
+                   "estimator with obstacle avoidance (corridornav.design.controller); 'auto' (default): estimated "
+                   "when installed, else true")
     s.add_argument("--duration", type=_positive("--duration"), default=None, help="override the scenario's duration (s)")
     s.add_argument("--plot", metavar="PNG", help="write the paper-style figure (map, path, sonar points, error states)")
     s.add_argument("--gif", metavar="GIF", help="write an animated GIF of the run")

@@ -176,7 +176,7 @@ def plot_run(result: SimResult, path: str | os.PathLike[str] | None = None, scen
 
 
 def animate_run(result: SimResult, path: str | os.PathLike[str], scenario: Scenario | None = None, fps: int = 10,
-                speedup: float = 5.0, max_frames: int = 300) -> Path:
+                speedup: float = 10.0, max_frames: int = 200, dpi: int = 80) -> Path:
     """An animated GIF of a run: the robot, its sonar beams' readings and the path so far.
 
     ``speedup`` times real time, at most ``max_frames`` frames. Written atomically.
@@ -227,7 +227,7 @@ def animate_run(result: SimResult, path: str | os.PathLike[str], scenario: Scena
     fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".", suffix=".gif")
     os.close(fd)
     try:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o666 & ~mask)  # mkstemp creates 0600; give the file the user's usual mode

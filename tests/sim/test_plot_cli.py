@@ -35,14 +35,15 @@ def test_animation_and_batch_summary(tmp_path, pioneer, paper):
 
 def test_cli_simulate_exit_status_and_json(tmp_path, capsys):
     js = tmp_path / "r.json"
-    rc = main(["simulate", "--scenario", "paper-corridor-clear", "--seed", "1", "--json", str(js), "--save", str(tmp_path / "run")])
+    rc = main(["simulate", "--scenario", "paper-corridor-clear", "--controller", "true", "--seed", "1", "--json", str(js),
+               "--save", str(tmp_path / "run")])
     assert rc == 0
     data = json.loads(js.read_text())
     assert data["status"] == "goal" and data["metrics"]["collision"] is False
     assert data["meta"]["robot"]["name"] == "pioneer-2dx" and data["meta"]["gains"]["name"] == "paper"
     assert (tmp_path / "run.npz").exists()
     # the true-state controller has no obstacle avoidance: it hits the box on the path -> exit 1
-    rc = main(["simulate", "--scenario", "paper-corridor", "--ideal-sensors", "--json", str(js)])
+    rc = main(["simulate", "--scenario", "paper-corridor", "--controller", "true", "--ideal-sensors", "--json", str(js)])
     assert rc == 1 and json.loads(js.read_text())["status"] == "collision"
     out = capsys.readouterr().out
     assert "collision at t =" in out and "ideal sensors" in out
@@ -67,7 +68,11 @@ def test_cli_estimated_controller_only_when_available(capsys):
     import importlib.util
 
     rc = main(["simulate", "--scenario", "paper-corridor-clear", "--controller", "estimated", "--duration", "3"])
-    if importlib.util.find_spec("corridornav.design.controller") is None:
+    have = importlib.util.find_spec("corridornav.design.controller") is not None
+    if not have:
         assert rc == 2 and "--controller: expected 'true'" in capsys.readouterr().err
     else:
         assert rc in (0, 1) and "controller Controller" in capsys.readouterr().out
+    rc = main(["simulate", "--scenario", "paper-corridor-clear", "--duration", "3"])
+    assert rc == 0
+    assert ("controller Controller" if have else "controller TrueStateController") in capsys.readouterr().out
