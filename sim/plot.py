@@ -157,16 +157,18 @@ def plot_run(result: SimResult, path: str | os.PathLike[str] | None = None, scen
     ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     mode = result.meta.get("scenario", {}).get("mode", "corridor")
     xl = "x̃ (m)" if mode == "corridor" else "d̃ (m)"
+    # the true-state controller reports the true state as its "estimate": draw it only when it differs
+    show_est = bool(np.isfinite(result.estimate).any()) and not np.allclose(result.estimate, result.state, equal_nan=False)
     a1 = fig.add_subplot(gs[1])
     a1.plot(result.t, result.state[:, 0], color="k", lw=1.0, label="true")
-    if np.isfinite(result.estimate).any():
+    if show_est:
         a1.plot(result.t, result.estimate[:, 0], color="tab:orange", lw=1.0, label="estimated")
     a1.axhline(0, color="0.7", lw=0.6)
     a1.set_ylabel(xl)
     a1.legend(fontsize=7, loc="upper right")
     a2 = fig.add_subplot(gs[2], sharex=a1)
     a2.plot(result.t, np.degrees(result.state[:, 1]), color="k", lw=1.0, label="true")
-    if np.isfinite(result.estimate).any():
+    if show_est:
         a2.plot(result.t, np.degrees(result.estimate[:, 1]), color="tab:orange", lw=1.0, label="estimated")
     a2.axhline(0, color="0.7", lw=0.6)
     a2.set_ylabel("φ (deg)")
