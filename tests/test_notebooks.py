@@ -11,7 +11,7 @@ NOTEBOOKS = sorted(NB_DIR.glob("*.ipynb"))
 
 
 def test_notebooks_exist():
-    assert {p.name for p in NOTEBOOKS} >= {"region_of_attraction.ipynb"}
+    assert {p.name for p in NOTEBOOKS} >= {"region_of_attraction.ipynb", "gain_tuning.ipynb", "paper_reproduction.ipynb"}
 
 
 @pytest.mark.slow
