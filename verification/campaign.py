@@ -212,8 +212,12 @@ def evidence_sections(gains: GainSet, robot: RobotProfile, scenarios: dict[str, 
     return out
 
 
-def comparison_section(rows: list[tuple[str, list[Any], list[Any]]]) -> Section:
-    """Section 7: ``(quantity, tuned value, paper value)`` rows."""
+def comparison_section(rows: list[tuple[str, Any, Any]], paper_scenarios: dict[str, SimResult] | None = None,
+                       omega_max: float = math.nan) -> Section:
+    """Section 7: ``(quantity, tuned value, paper value)`` rows, and the paper's gains on every scenario."""
     s = Section("comparison", "7. Comparison with the paper's gains on the same evidence")
     s.table(["quantity", "tuned", "paper"], [[q, a, b] for q, a, b in rows])
+    if paper_scenarios:
+        s.p("The paper's gains on the same scenarios and seeds:")
+        s.table(SCENARIO_HEADER, [scenario_row(k, r, omega_max) for k, r in paper_scenarios.items()])
     return s

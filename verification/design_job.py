@@ -185,7 +185,7 @@ def run_design(
                     "median_estimation_rms_x"):
             rows.append((f"campaign {key}", a[key], b[key]))
     evidence = evidence_sections(gains, robot, scen, camp, roa)
-    doc = build_document(rep, provenance=dict(gains.provenance), evidence=evidence, comparison=comparison_section(rows),
+    doc = build_document(rep, provenance=dict(gains.provenance), evidence=evidence, comparison=comparison_section(rows, scen_p, robot.omega_max),
                          empirical_roa=roa, command=command,
                          title=f"corridornav design report: {gains.name!r} on {robot.name!r}")
     doc.data["simulation"] = {
