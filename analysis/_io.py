@@ -21,6 +21,7 @@ __all__ = [
     "atomic_write_text",
     "builtin_names",
     "check_keys",
+    "get_table",
     "get_number",
     "read_toml",
     "resolve_source",
@@ -67,6 +68,14 @@ def read_toml(text: str, origin: str, kind: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{kind}: malformed TOML in {origin}: {exc}") from exc
+
+
+def get_table(data: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
+    """The sub-table ``data[key]`` (empty if absent); anything but a table is a :class:`ConfigError`."""
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}.{key}: expected a table, got {value!r}")
+    return value
 
 
 def check_keys(table: Mapping[str, Any], allowed: Iterable[str], where: str, required: Iterable[str] = ()) -> None:

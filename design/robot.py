@@ -14,6 +14,7 @@ from corridornav.analysis._io import (
     check_keys,
     check_number,
     get_number,
+    get_table,
     read_toml,
     resolve_source,
 )
@@ -253,12 +254,6 @@ _TRANSDUCER = ("x", "y", "heading_deg")
 _ODOM = ("ticks_per_rev", "wheel_noise", "radius_error", "track_error", "slip_prob")
 
 
-def _table(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        raise ConfigError(f"{where}.{key}: expected a table, got {value!r}")
-    return value
-
 
 def robot_from_dict(data: dict[str, Any], origin: str = "<dict>") -> RobotProfile:
     """Build a :class:`RobotProfile` from the TOML structure (see ``corridornav show robot pioneer-2dx``).
@@ -271,13 +266,13 @@ def robot_from_dict(data: dict[str, Any], origin: str = "<dict>") -> RobotProfil
     check_keys(data, _TOP, "robot", required=("name", "limits", "geometry", "control", "sonar"))
     if not isinstance(data["name"], str) or not data["name"]:
         raise ConfigError(f"robot.name: expected a non-empty string, got {data['name']!r}")
-    lim = _table(data, "limits", "robot")
+    lim = get_table(data, "limits", "robot")
     check_keys(lim, _LIMITS, "robot.limits", required=_LIMITS)
-    geo = _table(data, "geometry", "robot")
+    geo = get_table(data, "geometry", "robot")
     check_keys(geo, _GEOM, "robot.geometry", required=_GEOM)
-    ctl = _table(data, "control", "robot")
+    ctl = get_table(data, "control", "robot")
     check_keys(ctl, _CONTROL, "robot.control", required=_CONTROL)
-    son = _table(data, "sonar", "robot")
+    son = get_table(data, "sonar", "robot")
     check_keys(son, _SONAR, "robot.sonar", required=("beam_width_deg", "range_min", "range_max", "validity_angle_deg", "transducer"))
     trans = son["transducer"]
     if not isinstance(trans, list) or not trans:
@@ -300,11 +295,11 @@ def robot_from_dict(data: dict[str, Any], origin: str = "<dict>") -> RobotProfil
         fire_period=get_number(son, "fire_period", "robot.sonar", unit="s", nonnegative=True, default=0.32),
         dropout=get_number(son, "dropout", "robot.sonar", nonnegative=True, default=0.0),
     )
-    odo = _table(data, "odometry", "robot")
+    odo = get_table(data, "odometry", "robot")
     check_keys(odo, _ODOM, "robot.odometry")
     default_odo = OdometryModel()
     odometry = OdometryModel(**{k: get_number(odo, k, "robot.odometry", nonnegative=True, default=getattr(default_odo, k)) for k in _ODOM})
-    sources = _table(data, "sources", "robot")
+    sources = get_table(data, "sources", "robot")
     return RobotProfile(
         name=data["name"],
         description=str(data.get("description", "")),

@@ -24,6 +24,7 @@ from corridornav.analysis._io import (
     check_keys,
     check_number,
     get_number,
+    get_table,
     read_toml,
     resolve_source,
 )
@@ -320,12 +321,6 @@ class ReferenceTracker:
 
 
 # ---------------------------------------------------------------------- TOML
-def _table(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
-    v = data.get(key, {})
-    if not isinstance(v, dict):
-        raise ConfigError(f"{where}.{key}: expected a table, got {v!r}")
-    return v
-
 
 def scenario_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Scenario:
     """Build a :class:`Scenario` from the TOML structure (see ``docs/simulator.md``).
@@ -339,7 +334,7 @@ def scenario_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Scenario
     check_keys(data, _TOP, w, required=("name", "start", "reference", "duration"))
     if not isinstance(data["name"], str) or not data["name"]:
         raise ConfigError(f"scenario.name: expected a non-empty string, got {data['name']!r}")
-    st = _table(data, "start", w)
+    st = get_table(data, "start", w)
     check_keys(st, _START, "scenario.start", required=("x", "y"))
     start = (get_number(st, "x", "scenario.start", unit="m"), get_number(st, "y", "scenario.start", unit="m"),
              math.radians(get_number(st, "heading_deg", "scenario.start", unit="deg", default=0.0)))
@@ -391,7 +386,7 @@ def scenario_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Scenario
     goal = None
     goal_radius = 0.3
     if "goal" in data:
-        g = _table(data, "goal", w)
+        g = get_table(data, "goal", w)
         check_keys(g, _GOAL, "scenario.goal", required=("x", "y"))
         goal = (get_number(g, "x", "scenario.goal", unit="m"), get_number(g, "y", "scenario.goal", unit="m"))
         goal_radius = get_number(g, "radius", "scenario.goal", unit="m", positive=True, default=0.3)
