@@ -13,7 +13,13 @@ Each constraint has a stable name a failure can cite (:data:`CONSTRAINT_NAMES`):
 - ``sampled_data``: the linearised loop sampled at the robot's ``dt`` (zero-order hold) has spectral radius
   ``rho <= 1 - m``;
 - ``no_chatter``: ``|omega(n+1) - omega(n)| <= alpha_max dt`` between control periods, over a dense grid of the
-  invariant set ``{V <= V(x0)}`` (sampled evidence; the robot cannot follow faster command changes).
+  invariant set ``{V <= V(x0)}`` (sampled evidence; the robot cannot follow faster command changes);
+- ``turn_authority``: ``turn_authority <= k1 phi_v/(a1 + phi_v)``: at the sonar validity angle ``phi_v`` the
+  heading term of eq. (7) commands at least the task's turn rate, so the deployed robot can turn out of the
+  headings that avoidance manoeuvres, doors and corners leave it with (``k_phi(phi) phi`` is increasing in
+  ``|phi|``, so this is the smallest rate over ``phi_v <= |phi|``);
+- ``caution``: ``caution u_d <= k x_op``: eq. (9) slows the robot by at least that fraction of ``u_d`` at the
+  wall clearance.
 
 The design point is described by :class:`DesignSpec` (robot + task resolved to numbers).
 """
@@ -46,10 +52,11 @@ __all__ = [
     "simulate_sampled",
     "settling_time",
     "chatter_sup",
+    "heading_authority",
 ]
 
 CONSTRAINT_NAMES = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity", "wall_contact", "sampled_data",
-                    "no_chatter")
+                    "no_chatter", "turn_authority", "caution")
 
 
 @dataclass(frozen=True)
@@ -293,6 +300,14 @@ def chatter_sup(gains: Any, spec: DesignSpec, n: int = 161) -> tuple[float, tupl
     return float(d[i]), (float(X[i]), float(P[i]))
 
 
+def heading_authority(k1: Any, a1: Any, phi: float) -> Any:
+    """Turn rate ``k1 |phi|/(a1 + |phi|)`` (rad/s) the heading term of eq. (7) commands at heading error ``phi``.
+
+    Works for floats, numpy arrays and CasADi expressions; linear in ``k1`` for fixed ``a1`` (the convex slices).
+    """
+    return k1 * abs(phi) / (a1 + abs(phi))
+
+
 def evaluate_constraints(gains: GainSet, spec: DesignSpec) -> dict[str, ConstraintValue]:
     """Every named constraint of :data:`CONSTRAINT_NAMES` on ``gains`` (numeric; see the module docstring)."""
     g, m = gains, spec.margins
@@ -330,4 +345,14 @@ def evaluate_constraints(gains: GainSet, spec: DesignSpec) -> dict[str, Constrai
         "no_chatter", dw, spec.chatter_bound, spec.chatter_bound - dw, m.chatter * spec.chatter_bound, "rad/s", "sampled",
         f"max |omega(n+1) - omega(n)| = {dw:.4g} rad/s over a 161x161 grid of {{V <= V(x0)}} (worst at x = {worst[0]:.3g} m, "
         f"phi = {worst[1]:.3g} rad) against alpha_max dt = {spec.chatter_bound:.4g} rad/s")
+    req = spec.task.turn_authority
+    auth = float(heading_authority(g.k1, g.a1, spec.validity_angle))
+    out["turn_authority"] = ConstraintValue(
+        "turn_authority", req, auth, auth - req, 0.0, "rad/s", "exact-arithmetic",
+        f"k1 phi_v/(a1 + phi_v) = {auth:.4g} rad/s at the sonar validity angle phi_v = "
+        f"{math.degrees(spec.validity_angle):.3g} deg against the required {req:.4g} rad/s")
+    creq = spec.task.caution * g.u_d
+    out["caution"] = ConstraintValue(
+        "caution", creq, fm, fm - creq, 0.0, "m/s", "exact-arithmetic",
+        f"k x_op = {fm:.4g} m/s slow-down at the wall clearance against the required caution u_d = {creq:.4g} m/s")
     return out

@@ -11,7 +11,9 @@ Example TOML (every key optional; the values shown are the defaults of the paper
     u_d = 0.3                    # m/s; "max" to maximise it (up to u_d_max)
     envelope_x = 0.45            # m, largest initial |x_tilde| (default: the wall clearance)
     envelope_phi_deg = 0.0       # deg, largest initial |phi|
-    avoidance_allowance = 0.30   # rad/s of turn rate reserved for obstacle avoidance (eq. 11)
+    avoidance_allowance = 0.55   # rad/s of turn rate reserved for obstacle avoidance (eq. 11)
+    turn_authority = 0.12        # rad/s the heading term must command at |phi| = the sonar validity angle
+    caution = 0.45               # fraction of u_d the robot slows down by at the wall clearance (k of eq. 9)
 
     [margins]
     turn_rate = 0.02             # rad/s below omega_max
@@ -94,7 +96,18 @@ class Task:
         Largest initial ``|phi|``.
     avoidance_allowance : float, rad/s
         Turn rate reserved for the avoidance term of eq. (11); the avoidance constants of the tuned
-        set are scaled so that ``max|omega_p| <= avoidance_allowance``.
+        set are scaled so that ``max|omega_p| <= avoidance_allowance``. The default 0.55 rad/s lets the paper's
+        avoidance constants (``k_psi = 1.0``, ``gamma = 0.1``, ``a/K = 0.5``, ``max|omega_p| = 0.542`` rad/s) fit
+        unscaled: weaker avoidance collides with the paper corridor's obstacles in simulation.
+    turn_authority : float, rad/s
+        Smallest turn rate the heading term of eq. (7) must command at ``|phi| = `` the sonar validity angle:
+        ``k1 phi_v/(a1 + phi_v) >= turn_authority`` (constraint ``turn_authority``). Without it the tuner
+        saturates the heading term at a tiny ``k1`` and the deployed robot cannot turn out of avoidance
+        manoeuvres, doors and corners (see docs/tuning.md). The paper's gains give 0.103 rad/s. 0: off.
+    caution : float
+        Fraction of ``u_d`` by which eq. (9) slows the robot at the wall clearance:
+        ``k x_op >= caution u_d`` (constraint ``caution``; the paper's gains with ``k = 0.3``: 0.45). Full
+        speed at the wall (``k = 0``) collides at the wall-following corner in simulation. 0: off.
     settle_tol : float
         Band of the settling time: ``|x_tilde| <= settle_tol envelope_x`` (and, with ``settle_on = "state"``,
         ``|phi| <= settle_tol validity_angle``).
@@ -118,7 +131,9 @@ class Task:
     u_d_max: float | None = None
     envelope_x: float | None = None
     envelope_phi: float = 0.0
-    avoidance_allowance: float = 0.30
+    avoidance_allowance: float = 0.55
+    turn_authority: float = 0.12
+    caution: float = 0.45
     settle_tol: float = 0.02
     settle_on: str = "x_tilde"
     robustness: float = 0.01
@@ -146,6 +161,10 @@ class Task:
         if self.envelope_phi >= math.pi / 2:
             raise ConfigError(f"Task.envelope_phi: expected less than pi/2 rad (90 deg), got {self.envelope_phi!r}")
         check_number(self.avoidance_allowance, "Task.avoidance_allowance", unit="rad/s", nonnegative=True)
+        check_number(self.turn_authority, "Task.turn_authority", unit="rad/s", nonnegative=True)
+        c = check_number(self.caution, "Task.caution", nonnegative=True)
+        if c >= 1:
+            raise ConfigError(f"Task.caution: expected a fraction in [0, 1), got {c!r}")
         tol = check_number(self.settle_tol, "Task.settle_tol", positive=True)
         if tol >= 1:
             raise ConfigError(f"Task.settle_tol: expected a fraction in (0, 1), got {tol!r}")
@@ -212,6 +231,8 @@ class Task:
             d["envelope_x"] = self.envelope_x
         d["envelope_phi_deg"] = math.degrees(self.envelope_phi)
         d["avoidance_allowance"] = self.avoidance_allowance
+        d["turn_authority"] = self.turn_authority
+        d["caution"] = self.caution
         d["settle_tol"] = self.settle_tol
         d["settle_on"] = self.settle_on
         d["robustness"] = self.robustness
@@ -224,7 +245,7 @@ class Task:
 
 
 _TOP = ("name", "description", "corridor_width", "wall_distance", "u_d", "u_d_max", "envelope_x", "envelope_phi_deg",
-        "avoidance_allowance", "settle_tol", "settle_on", "robustness", "horizon", "margins")
+        "avoidance_allowance", "turn_authority", "caution", "settle_tol", "settle_on", "robustness", "horizon", "margins")
 _MARGINS = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity_deg", "spectral_radius", "chatter")
 
 
@@ -261,12 +282,14 @@ def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
     for key, unit in (("u_d_max", "m/s"), ("horizon", "s")):
         if key in data:
             kw[key] = check_number(data[key], f"task.{key}", unit=unit, positive=True)
-    for key, unit in (("envelope_x", "m"), ("avoidance_allowance", "rad/s")):
+    for key, unit in (("envelope_x", "m"), ("avoidance_allowance", "rad/s"), ("turn_authority", "rad/s")):
         if key in data:
             kw[key] = check_number(data[key], f"task.{key}", unit=unit, nonnegative=True)
     if "envelope_phi_deg" in data:
         kw["envelope_phi"] = math.radians(check_number(data["envelope_phi_deg"], "task.envelope_phi_deg", unit="deg",
                                                        nonnegative=True))
+    if "caution" in data:
+        kw["caution"] = check_number(data["caution"], "task.caution", nonnegative=True)
     if "robustness" in data:
         kw["robustness"] = check_number(data["robustness"], "task.robustness", nonnegative=True)
     if "settle_tol" in data:

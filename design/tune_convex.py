@@ -6,6 +6,7 @@ Linearised at the origin the loop is ``x' = u_d phi``, ``phi' = -a phi - b u_d x
 - the turn-rate and wheel-speed limits are linear in ``(k1, k2) = (a1 a, a2 b)``;
 - the sonar-validity limit ``k2 G1(a2) <= c_s`` (``G1 = x0 - a2 ln(1 + x0/a2)``, ``c_s = (validity - margin)^2/2
   - phi0^2/2``) and the wall-contact limit are linear in ``b``;
+- the turn-authority requirement ``k1 phi_v/(a1 + phi_v) >= w_min`` is linear in ``a`` (a lower bound);
 - the sampled-data limit ``rho(A_d) <= r`` is, by the Jury test, three linear inequalities in ``(a, b)``
   (``tr`` and ``det`` of ``A_d`` are affine, :func:`~corridornav.design.constraints.sampled_trace_det`);
 - a decay rate ``sigma`` needs ``a >= 2 sigma`` and ``b u_d^2 >= sigma (a - sigma) >= sigma^2``; as every other
@@ -122,6 +123,7 @@ class ConvexSlices:
         self.p_a2 = cp.Parameter(name="a2", pos=True)
         self.p_g = cp.Parameter(name="a2_G1", pos=True)  # a2 G1(a2): k2 G1 = b a2 G1
         self.p_h = cp.Parameter(name="a2_dG", nonneg=True)  # a2 (G1(clearance) - G1(x0))
+        self.p_auth = cp.Parameter(name="a1_auth", pos=True)  # a1 phi_v/(a1 + phi_v): k1 phi_v/(a1 + phi_v) = a p_auth
         budget = turn_budget(spec)
         cs = sonar_level(spec)
         tr = 2 - self.a * dt - self.b * u**2 * dt**2 / 2
@@ -131,6 +133,7 @@ class ConvexSlices:
             "wheel_speed": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["wheel_speed"],
             "sonar_validity": self.p_g * self.b <= cs,
             "wall_contact": self.p_h * self.b >= spec.phi0**2 / 2,
+            "turn_authority": self.p_auth * self.a >= spec.task.turn_authority,
             "sampled_data_det": det <= r * r,
             "sampled_data_tr+": tr <= r + det / r,
             "sampled_data_tr-": -tr <= r + det / r,
@@ -150,6 +153,7 @@ class ConvexSlices:
         self.p_a1.value, self.p_a2.value = float(a1), float(a2)
         self.p_g.value = float(a2 * _g1(a2, sp.x0))
         self.p_h.value = float(a2 * max(_g1(a2, sp.clearance) - _g1(a2, sp.x0), 0.0))
+        self.p_auth.value = float(a1 * sp.validity_angle / (a1 + sp.validity_angle))
         t0 = time.perf_counter()
         try:
             self.problem.solve(solver=self.solver)
@@ -204,7 +208,8 @@ def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float =
     u, dt = spec.u_d, spec.dt
     r = 1.0 - spec.margins.spectral_radius
     a, b = cp.Variable(nonneg=True), cp.Variable(nonneg=True)
-    s = {n: cp.Variable(nonneg=True, name=n) for n in ("turn_rate", "wheel_speed", "sonar_validity", "sampled_data")}
+    s = {n: cp.Variable(nonneg=True, name=n) for n in ("turn_rate", "wheel_speed", "sonar_validity", "sampled_data",
+                                                       "turn_authority")}
     bud = turn_budget(spec)
     cs = sonar_level(spec)
     g1 = a2 * _g1(a2, spec.x0)
@@ -216,12 +221,15 @@ def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float =
         "sonar_validity": [g1 * b <= cs + s["sonar_validity"]],
         "sampled_data": [det <= r * r + s["sampled_data"], tr <= r + det / r + s["sampled_data"],
                          -tr <= r + det / r + s["sampled_data"]],
+        "turn_authority": [a1 * spec.validity_angle / (a1 + spec.validity_angle) * a
+                           >= spec.task.turn_authority - s["turn_authority"]],
     }
     cons = [c for v in named.values() for c in v] + [cp.square(a) <= 4 * u**2 * b, a >= 2 * min_decay]
     if only is not None:
         cons += [s[n] == 0 for n in s if n != only]
     scale = {"turn_rate": max(spec.omega_max, 1e-6), "wheel_speed": max(spec.omega_max, 1e-6),
-             "sonar_validity": max(spec.validity_angle**2 / 2, 1e-9), "sampled_data": 0.01}
+             "sonar_validity": max(spec.validity_angle**2 / 2, 1e-9), "sampled_data": 0.01,
+             "turn_authority": max(spec.omega_max, 1e-6)}
     prob = cp.Problem(cp.Minimize(sum(s[n] / scale[n] for n in s) - 1e-6 * a), cons)
     try:
         prob.solve(solver="CLARABEL")

@@ -9,6 +9,7 @@ the expression that is proved and simulated.
 Every named constraint of :mod:`~corridornav.design.constraints` appears:
 
 - ``turn_rate``, ``wheel_speed``, ``forward_motion``, ``sonar_validity``, ``wall_contact``: on the constants;
+- ``turn_authority``: ``k1 phi_v - w_min (a1 + phi_v) >= 0``; ``caution``: a lower bound on ``k``;
 - ``sampled_data``: the Jury test of the linearised sampled loop with radius ``r = 1 - margin``
   (``det <= r^2``, ``|tr| <= r + det/r``);
 - ``no_chatter``: path constraint ``|omega_{n+1} - omega_n| <= (1 - m) alpha_max dt`` along every trajectory;
@@ -138,6 +139,9 @@ class ShootingProblem:
         if not (spec.phi0 == 0 and spec.x0 >= spec.clearance):  # otherwise V(x0) = G(clearance) identically
             add(v_env - law.lyapunov_integral(spec.clearance, ns, CASADI.get()), -ca.inf, 0.0)  # wall_contact
         tr, det = (2 - k1 / a1 * dt - k2 / a2 * ud**2 * dt**2 / 2, 1 - k1 / a1 * dt + k2 / a2 * ud**2 * dt**2 / 2)
+        pv, w_min = spec.validity_angle, spec.task.turn_authority
+        if w_min > 0:
+            add(w_min * (a1 + pv) - k1 * pv, -ca.inf, -eps)  # turn_authority
         add(det - R * R, -ca.inf, 0.0)  # sampled_data (Jury, radius R)
         add(tr - R - det / R, -ca.inf, 0.0)
         add(-tr - R - det / R, -ca.inf, 0.0)
@@ -164,10 +168,11 @@ class ShootingProblem:
         gvec = ca.vertcat(*g)
         # bounds: constants positive (k >= 0), r in (0, r_fix], states inside the walls and the sonar validity
         big = 100.0
-        lbx = [1e-3, 1e-3, 1e-2, 1e-2, 0.0, ud_lo, 0.05]
+        k_lo = spec.task.caution * spec.u_d / spec.x_op * (1 + 1e-6) if spec.task.caution > 0 else 0.0  # caution
+        lbx = [1e-3, 1e-3, 1e-2, 1e-2, k_lo, ud_lo, 0.05]
         ubx = [big, big, big, big, big, ud_hi, r_fix]
         warm = warm or {"k1": 0.1, "k2": 0.5, "a1": 0.5, "a2": 1.0, "k": 0.0}
-        x0w = [warm["k1"], warm["k2"], warm["a1"], warm["a2"], warm.get("k", 0.0), warm.get("u_d", spec.u_d), r_fix]
+        x0w = [warm["k1"], warm["k2"], warm["a1"], warm["a2"], max(warm.get("k", 0.0), k_lo), warm.get("u_d", spec.u_d), r_fix]
         for z0, _f in self.scenarios:
             lbs = np.tile([-spec.clearance, -th], N + 1)
             ubs = np.tile([spec.clearance, th], N + 1)

@@ -153,6 +153,24 @@ def _a_priori(spec: DesignSpec) -> None:
             ("sonar_validity", "envelope"),
             (f"lower envelope_phi_deg below {math.degrees(spec.validity_angle - m.sonar_validity):.3g} deg",),
             {"phi0": spec.phi0, "validity_angle": spec.validity_angle})
+    if spec.task.caution > 1 - m.forward_motion:
+        raise DesignInfeasibleError(
+            f"the task's caution ({spec.task.caution:.3g}: slow down by that fraction of u_d at the wall clearance) "
+            f"leaves less forward speed than the forward-motion margin ({m.forward_motion:.3g} of u_d) requires.",
+            ("caution", "forward_motion"),
+            (f"lower caution below {1 - m.forward_motion:.3g}", "or lower the forward_motion margin"),
+            {"caution": spec.task.caution, "forward_motion_margin": m.forward_motion})
+    w_auth = spec.task.turn_authority
+    if w_auth > 0 and w_auth >= bud["turn_rate"]:
+        # k1 phi_v/(a1 + phi_v) < k1 <= the turn budget: no (k1, a1) can give the authority
+        raise DesignInfeasibleError(
+            f"the turn authority {w_auth:.4g} rad/s required at the sonar validity angle needs k1 > {w_auth:.4g} rad/s, "
+            f"but omega_max = {spec.omega_max:.4g} rad/s leaves only {bud['turn_rate']:.4g} rad/s for k1 + u_d k2 after the "
+            f"avoidance allowance ({spec.omega_p_max:.4g} rad/s) and the margin.",
+            ("turn_authority", "turn_rate", "avoidance_allowance"),
+            (f"lower the task's turn_authority below {bud['turn_rate']:.4g} rad/s",
+             f"lower the avoidance_allowance by {w_auth - bud['turn_rate']:.3g} rad/s or more"),
+            {"turn_authority": w_auth, "turn_budget": bud["turn_rate"]})
     if spec.phi0 > 0 and spec.x0 >= spec.clearance:
         raise DesignInfeasibleError(
             f"the envelope starts at the wall (x0 = {spec.x0:.3g} m = clearance) with a heading up to "
@@ -167,6 +185,8 @@ _RELAX = {
     "sonar_validity": lambda sp, s: (
         f"raise the sonar validity angle to {math.degrees(math.sqrt(2 * (sonar_level(sp) + s) + sp.phi0**2) + sp.margins.sonar_validity):.3g} deg "
         f"(now {math.degrees(sp.validity_angle):.3g}) or shrink the envelope (x0 = {sp.x0:.3g} m)"),
+    "turn_authority": lambda sp, s: (f"lower the task's turn_authority by {s:.3g} rad/s (to "
+                                     f"{max(sp.task.turn_authority - s, 0.0):.4g})"),
     "sampled_data": lambda sp, s: (f"lower the spectral-radius margin ({sp.margins.spectral_radius:.3g}) or the control period "
                                    f"dt = {sp.dt:g} s"),
 }
@@ -178,7 +198,7 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
     best_cost = math.inf
     best_slice = (math.nan, math.nan)
     scale = {"turn_rate": spec.omega_max, "wheel_speed": spec.omega_max, "sonar_validity": spec.validity_angle**2 / 2,
-             "sampled_data": 0.01}
+             "sampled_data": 0.01, "turn_authority": spec.omega_max}
     for s in slices:
         d = elastic_diagnosis(spec, s.a1, s.a2)
         if d.get("status") != "optimal":
@@ -205,6 +225,8 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
         "wheel_speed": f"the wheel-speed limit needs k1 + {spec.u_d:g} k2 <= {bud['wheel_speed']:.4g} rad/s",
         "sonar_validity": f"the sonar validity ({math.degrees(spec.validity_angle):.3g} deg) caps the lateral gain k2 for an "
                           f"initial error of {spec.x0:.3g} m",
+        "turn_authority": f"the turn authority needs k1 phi_v/(a1 + phi_v) >= {spec.task.turn_authority:.4g} rad/s at the "
+                          f"sonar validity angle {math.degrees(spec.validity_angle):.3g} deg",
         "sampled_data": f"the sampled-data margin needs a decay of at least "
                         f"{-math.log(1 - spec.margins.spectral_radius) / spec.dt:.3g} 1/s at dt = {spec.dt:g} s",
     }
@@ -316,8 +338,9 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     # --- warm start: the slice optimum that settles fastest in the sampled nonlinear loop -----------------
     t0 = time.perf_counter()
     horizon = task.horizon
+    k_lo = task.caution * spec.u_d / spec.x_op  # the smallest k the caution requirement allows (k slows settling)
     batch = SimpleNamespace(k1=np.array([s.k1 for s in ok]), k2=np.array([s.k2 for s in ok]), a1=np.array([s.a1 for s in ok]),
-                            a2=np.array([s.a2 for s in ok]), k=np.zeros(len(ok)), u_d=spec.u_d)
+                            a2=np.array([s.a2 for s in ok]), k=np.full(len(ok), k_lo), u_d=spec.u_d)
     d = task.robustness  # the same perturbed scenarios as the shooting problem (see tune_nlp)
     mults = [(1.0, 1.0, 1.0, 1.0)] + ([(1 - d, 1 + d, 1 + d, 1 - d)] if d > 0 else [])
     ts = np.max([settling_time(SimpleNamespace(k1=batch.k1 * f[0], k2=batch.k2 * f[1], a1=batch.a1 * f[2], a2=batch.a2 * f[3],
@@ -327,7 +350,7 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
         warm_slice = max(ok, key=lambda s: s.decay)
     else:
         warm_slice = ok[int(np.argmin(ts))]
-    warm = {"k1": warm_slice.k1, "k2": warm_slice.k2, "a1": warm_slice.a1, "a2": warm_slice.a2, "k": 0.0, "u_d": spec.u_d}
+    warm = {"k1": warm_slice.k1, "k2": warm_slice.k2, "a1": warm_slice.a1, "a2": warm_slice.a2, "k": k_lo, "u_d": spec.u_d}
     warm_settle = float(np.min(ts)) if objective != "decay" else float(ts[ok.index(warm_slice)])
     timing["simulation"] += time.perf_counter() - t0
 
