@@ -214,6 +214,11 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
         d = elastic_diagnosis(spec, *best_slice, only=c) if best else {}
         if d.get("status") == "optimal":
             relax.append(_RELAX[c](spec, d.get(c, 0.0)))
+    if not relax and best:
+        # no single limit can absorb the conflict alone: relax the ones with a slack together
+        together = [_RELAX[c](spec, float(best[c])) for c in slack if c in _RELAX]
+        if together:
+            relax.append("together: " + "; ".join(together))
     # speed is what the user most often can give up: find the largest u_d that would work (bisection)
     ud_ok = _largest_feasible_ud(spec)
     if ud_ok is not None and ud_ok < spec.u_d:

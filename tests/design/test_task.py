@@ -8,7 +8,7 @@ from corridornav.design.task import builtin_tasks, load_task, task_from_dict
 
 
 def test_builtin_tasks_load():
-    assert {"paper-corridor", "paper-wall"} <= set(builtin_tasks())
+    assert {"paper-corridor", "paper-corridor-fast", "paper-wall"} <= set(builtin_tasks())
     t = load_task("paper-corridor")
     assert t.envelope(load_robot("pioneer-2dx")) == pytest.approx((0.45, 0.0))
     w = load_task("paper-wall")
@@ -22,10 +22,30 @@ def test_builtin_tasks_load():
     ({"margins": {"spectral_radius": 1.5}}, r"Margins.spectral_radius: expected a fraction"),
     ({"corridor_width": 1.4, "wall_distance": 0.5}, r"either corridor_width or wall_distance"),
     ({"envelope_phi_deg": 95}, r"Task.envelope_phi: expected less than pi/2"),
+    ({"caution": 1.2}, r"Task.caution: expected a fraction in \[0, 1\), got 1.2"),
+    ({"caution": "high"}, r"task.caution"),
+    ({"turn_authority": -0.1}, r"task.turn_authority: expected a non-negative number in rad/s"),
 ])
 def test_task_validation(data, match):
     with pytest.raises(ConfigError, match=match):
         task_from_dict(data)
+
+
+def test_deployment_requirements_defaults_and_roundtrip():
+    t = load_task("paper-corridor")
+    assert (t.avoidance_allowance, t.turn_authority, t.caution) == (0.55, 0.12, 0.45)
+    assert Task_defaults() == (0.55, 0.12, 0.45)
+    back = task_from_dict(t.to_dict())
+    assert back == t
+    f = load_task("paper-corridor-fast")
+    assert (f.avoidance_allowance, f.turn_authority, f.caution) == (0.30, 0.0, 0.0)
+
+
+def Task_defaults():
+    from corridornav.design.task import Task
+
+    t = Task()
+    return t.avoidance_allowance, t.turn_authority, t.caution
 
 
 def test_envelope_beyond_clearance_rejected():

@@ -38,6 +38,17 @@ def tuned():
     return tune_gains(load_robot("pioneer-2dx"), load_task("paper-corridor"))
 
 
+@pytest.fixture(scope="module")
+def spec_fast():
+    return resolve_spec(load_robot("pioneer-2dx"), load_task("paper-corridor-fast"))
+
+
+@pytest.fixture(scope="module")
+def fast():
+    """The ideal-loop speed design (no turn-authority / caution requirement, avoidance scaled to 0.30 rad/s)."""
+    return tune_gains(load_robot("pioneer-2dx"), load_task("paper-corridor-fast"))
+
+
 def test_paper_settling_reproduced(spec):
     # independent integration of the sampled loop: scipy solve_ivp of eq. (2) with omega, u held per period
     g = load_gains("paper")
@@ -66,7 +77,8 @@ def test_sampled_matrix_closed_form_matches_analysis(rng):
         assert float(spectral_radius(tr, det)) == pytest.approx(np.max(np.abs(np.linalg.eigvals(A))), rel=1e-9)
 
 
-def test_convex_slice_matches_closed_form(spec):
+def test_convex_slice_matches_closed_form(spec_fast):
+    spec = spec_fast  # the closed form has no turn-authority lower bound
     cs = ConvexSlices(spec)
     checked = 0
     for a1 in (0.1, 0.3, 1.0):
@@ -89,7 +101,8 @@ def test_convex_slice_reports_infeasible_status():
     assert r.status == "infeasible" and not r.ok
 
 
-def test_tuned_meets_done_when(tuned, spec):
+def test_fast_design_meets_done_when(fast):
+    tuned = fast
     paper = max(tuned.settling["paper"])
     ts = max(tuned.settling["tuned"])
     assert ts * 2.5 <= paper  # at least 2.5x faster than the paper's gains from the worst envelope state
@@ -102,13 +115,15 @@ def test_tuned_meets_done_when(tuned, spec):
                                             "certified_region", "linearisation"}
 
 
-def test_decay_optimal_slice_settles_slower_than_tuned(tuned, spec):
+def test_decay_optimal_slice_settles_slower_than_tuned(fast, spec_fast):
+    tuned, spec = fast, spec_fast
     best = max((s for s in tuned.slices if s.ok), key=lambda s: s.decay)
     g = SimpleNamespace(k1=best.k1, k2=best.k2, a1=best.a1, a2=best.a2, k=0.0, u_d=spec.u_d)
     assert float(settling_time(g, spec.worst_states[0], spec.dt, spec.band, 200.0)) > max(tuned.settling["tuned"])
 
 
-def test_casadi_solution_feasible_when_rechecked_independently(tuned, spec, rng):
+def test_casadi_solution_feasible_when_rechecked_independently(fast, spec_fast, rng):
+    tuned, spec = fast, spec_fast
     g = tuned.gains
     assert tuned.source == "casadi"
     # independent re-simulation of the sampled loop from perturbed envelope states: walls and sonar validity
@@ -127,7 +142,10 @@ def test_casadi_solution_feasible_when_rechecked_independently(tuned, spec, rng)
     assert rho <= 1 - spec.margins.spectral_radius + 1e-9
 
 
-def test_tuned_dense_sampling_of_every_constraint(tuned, spec, rng):
+@pytest.mark.parametrize("which", ["tuned", "fast"])
+def test_tuned_dense_sampling_of_every_constraint(which, request, rng):
+    tuned = request.getfixturevalue(which)
+    spec = tuned.spec
     g = tuned.gains
     xs = rng.uniform(-spec.clearance, spec.clearance, 200000)
     ps = rng.uniform(-math.pi, math.pi, 200000)
@@ -148,13 +166,75 @@ def test_tuned_dense_sampling_of_every_constraint(tuned, spec, rng):
     x1, p1 = law.sampled_step(xs2[inside], ps2[inside], g, spec.dt, NUMPY)
     dw = np.abs(law.law(x1, p1, g, NUMPY)[1] - law.law(xs2[inside], ps2[inside], g, NUMPY)[1])
     assert dw.max() <= spec.chatter_bound
+    # turn authority: the heading term's rate is increasing in |phi|, so the smallest over |phi| >= phi_v is at phi_v
+    pv = spec.validity_angle
+    ph = np.linspace(pv, math.pi, 2001)
+    w_head = np.abs(law.law(0 * ph, ph, g, NUMPY)[1])  # x_tilde = 0: the heading term alone
+    assert w_head.min() >= spec.task.turn_authority - 1e-12
+    assert w_head[0] == pytest.approx(g.k1 * pv / (g.a1 + pv), rel=1e-12)
+    # caution: the linear speed at the wall clearance (phi = 0) is at most (1 - caution) u_d
+    assert float(law.linear_speed(spec.x_op, 0.0, g, NUMPY, clip=False)) <= (1 - spec.task.caution) * g.u_d + 1e-12
 
 
-def test_constraint_evaluation_can_fail(spec):
+def test_default_design_meets_deployment_requirements(tuned, spec):
+    g = tuned.gains
+    assert all(c.holds for c in tuned.constraints.values())
+    assert all(c.holds for c in tuned.claims)
+    # the paper's avoidance constants fit unscaled into the default allowance (0.55 rad/s)
+    paper = load_gains("paper")
+    assert (g.k_psi, g.gamma, g.a, g.K) == pytest.approx((paper.k_psi, paper.gamma, paper.a, paper.K), rel=1e-8)
+    assert tuned.spec.omega_p_max <= spec.task.avoidance_allowance
+    # independent arithmetic of the two new requirements
+    pv = math.radians(17.0)
+    assert g.k1 * pv / (g.a1 + pv) >= 0.12 - 1e-9
+    assert g.k * 0.45 >= 0.45 * 0.3 - 1e-9
+    assert tuned.constraints["turn_authority"].holds and tuned.constraints["caution"].holds
+
+
+def test_constraint_evaluation_can_fail(spec, fast):
     c = evaluate_constraints(load_gains("paper"), spec)
     assert set(c) == set(CONSTRAINT_NAMES)
-    assert not c["turn_rate"].holds  # the paper leaves 0.007 rad/s, the avoidance needs 0.28
+    assert not c["turn_rate"].holds  # the paper leaves 0.007 rad/s, its avoidance needs 0.54
     assert c["sonar_validity"].holds
+    assert c["caution"].holds  # k = 0.3: 45 % slower at the wall clearance
+    assert not c["turn_authority"].holds  # 0.103 rad/s at 17 deg against the required 0.12
+    # the ideal-loop design (tiny k1, k = 0) fails both deployment requirements of the default task
+    cf = evaluate_constraints(fast.gains, spec)
+    assert not cf["turn_authority"].holds and not cf["caution"].holds
+    assert cf["turn_authority"].limit == pytest.approx(fast.gains.k1 * spec.validity_angle / (fast.gains.a1 + spec.validity_angle))
+
+
+def test_turn_authority_and_caution_enter_both_solvers(spec):
+    from corridornav.design.tune_nlp import ShootingProblem
+
+    cs = ConvexSlices(spec)
+    pv = spec.validity_angle
+    for a1 in (0.1, 0.5, 2.0):
+        r = cs.solve(a1, 0.5)
+        if r.status == "optimal":
+            assert r.k1 * pv / (a1 + pv) >= spec.task.turn_authority * (1 - 1e-6)
+    # at a1 = 1 rad, 0.12 rad/s at 17 deg needs k1 >= 0.52 rad/s, more than the 0.485 rad/s the turn-rate limit
+    # leaves after the avoidance allowance: the slice is infeasible, and feasible without the requirement
+    assert cs.solve(1.0, 1.0).status == "infeasible"
+    assert ConvexSlices(resolve_spec(load_robot("pioneer-2dx"), spec.task.replace(turn_authority=0.0))).solve(1.0, 1.0).ok
+    # Ipopt (integral-of-squared-error objective, from a warm start that violates both requirements)
+    prob = ShootingProblem(spec, "ise", horizon=10.0, max_iter=300, max_cpu_time=5.0,
+                           warm={"k1": 0.05, "k2": 0.5, "a1": 0.3, "a2": 1.0, "k": 0.0})
+    res, _ = prob.solve()
+    assert res.success, res.status
+    p = res.params
+    assert p["k1"] * pv / (p["a1"] + pv) >= spec.task.turn_authority - 1e-6
+    assert p["k"] * spec.x_op >= spec.task.caution * spec.u_d - 1e-9
+
+
+def test_deployment_requirements_infeasible_are_diagnosed():
+    robot = load_robot("pioneer-2dx")
+    with pytest.raises(DesignInfeasibleError, match="turn authority") as ei:
+        tune_gains(robot, load_task("paper-corridor").replace(turn_authority=0.6))
+    assert "turn_authority" in ei.value.conflicts and any("turn_authority" in r for r in ei.value.relax)
+    with pytest.raises(DesignInfeasibleError, match="caution") as ei:
+        tune_gains(robot, load_task("paper-corridor").replace(caution=0.95))
+    assert set(ei.value.conflicts) == {"caution", "forward_motion"}
 
 
 def _variant(tmp_path, old, new, name):
@@ -193,7 +273,8 @@ def test_envelope_heading_beyond_sonar_is_diagnosed():
         tune_gains(load_robot("pioneer-2dx"), Task(envelope_x=0.2, envelope_phi=math.radians(20)))
 
 
-def test_gain_file_roundtrip_and_robot_warning(tuned, tmp_path):
+def test_gain_file_roundtrip_and_robot_warning(fast, tmp_path):
+    tuned = fast
     p = tmp_path / "g.toml"
     write_gains(tuned, p)
     g = load_gains(p)
