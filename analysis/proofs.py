@@ -192,9 +192,16 @@ def prove_lasalle_invariance(gains: Any, seed: int = 0) -> Claim:
             lo_r, hi_r = (r, hi_r) if v < c_test else (lo_r, r)
         starts.append((lo_r * np.cos(ang), lo_r * np.sin(ang)))
     final_norm = 0.0
-    horizon = 40.0 * max(1.0, gains.a1 / gains.k1) * max(1.0, gains.a2 / (gains.k2 * gains.u_d**2))
+    # Starts on the x-axis near |x| = u_d/k move at u = u_d - k|x| ~ 0 and leave very slowly: integrate up to a
+    # long horizon, stopping as soon as the trajectory is near the origin (1e-3, inside the 1e-2 test below).
+    horizon = 4000.0 * max(1.0, gains.a1 / gains.k1) * max(1.0, gains.a2 / (gains.k2 * gains.u_d**2))
+
+    def near_origin(_t: float, z: np.ndarray) -> float:
+        return float(np.hypot(z[0], z[1])) - 1e-3
+
+    near_origin.terminal = True  # type: ignore[attr-defined]
     for z0 in starts:
-        sol = solve_ivp(rhs, (0, horizon), z0, rtol=1e-8, atol=1e-10)
+        sol = solve_ivp(rhs, (0, horizon), z0, rtol=1e-8, atol=1e-10, events=near_origin)
         final_norm = max(final_norm, float(np.hypot(*sol.y[:, -1])))
     converged = final_norm < 1e-2
     holds = bool(converged and eq_resid < 1e-12 and (gains.k == 0 or len(eq_numeric) >= 1))

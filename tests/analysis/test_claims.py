@@ -130,3 +130,11 @@ def test_linearisation_paper_figures(paper):
     assert c.holds and c.evidence["max_stable_dt"] > 1.0
     dtmax = max_stable_dt(paper)
     assert not check_linearisation(paper, Limits(omega_max=1.0, dt=dtmax * 1.05)).holds
+
+
+def test_lasalle_convergence_check_waits_for_slow_starts(paper):
+    # a stiff lateral term (a2/k2 small) made the old horizon heuristic too short for the start near
+    # |x| = u_d/k (where u ~ 0): the check must wait for it instead of reporting a true claim as failing
+    g = paper.replace(k1=0.343, a1=0.5, k2=0.158, a2=0.121)
+    c = prove_lasalle_invariance(g)
+    assert c.holds and c.evidence["trajectory_final_norm"] < 1e-2
