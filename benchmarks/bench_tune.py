@@ -4,7 +4,8 @@ Run: ``python benchmarks/bench_tune.py [--repeat 3]``
 
 Peers, on the same problem (pioneer-2dx, paper's corridor, same constraints, same settling definition):
 
-- ``naive grid``: 9^4 = 6561 combinations of (k1, k2, a1, a2) (k = 0), every constraint checked (the turn-rate,
+- ``naive grid``: 9^4 = 6561 combinations of (k1, k2, a1, a2) (k at the smallest value the task's caution allows),
+  every constraint checked (the turn-rate, turn-authority,
   wheel-speed, sonar-validity and sampled-data limits in closed form, chatter along the trajectory), the sampled
   loop simulated in one numpy batch, the feasible one that settles fastest kept;
 - ``scipy COBYLA``: scipy.optimize.minimize on the measured settling time with the closed-form constraints, from the
@@ -37,14 +38,20 @@ def feasible_closed_form(p, sp):
     G = p.k2 * (sp.x0 - p.a2 * np.log1p(sp.x0 / p.a2)) + sp.phi0**2 / 2
     tr, det = sampled_trace_det(p.k1, p.k2, p.a1, p.a2, sp.u_d, sp.dt)
     return ((tot <= sp.omega_max - m.turn_rate) & (sp.u_d + tot * sp.track_width / 2 <= sp.wheel_speed_max - m.wheel_speed)
-            & (np.sqrt(2 * G) <= sp.validity_angle - m.sonar_validity) & (spectral_radius(tr, det) <= 1 - m.spectral_radius))
+            & (np.sqrt(2 * G) <= sp.validity_angle - m.sonar_validity) & (spectral_radius(tr, det) <= 1 - m.spectral_radius)
+            & (p.k1 * sp.validity_angle / (p.a1 + sp.validity_angle) >= sp.task.turn_authority))  # turn_authority
+
+
+def k_caution(sp):
+    """The smallest k the task's caution requirement allows (the peers use it, as the tuner's warm start does)."""
+    return sp.task.caution * sp.u_d / sp.x_op
 
 
 def naive_grid(sp):
     vals = {"k1": np.geomspace(0.02, 1.0, 9), "k2": np.geomspace(0.05, 3.0, 9), "a1": np.geomspace(0.05, 3.0, 9),
             "a2": np.geomspace(0.05, 8.0, 9)}
     combos = np.array(list(itertools.product(*vals.values()))).T
-    p = SimpleNamespace(k1=combos[0], k2=combos[1], a1=combos[2], a2=combos[3], k=0 * combos[0], u_d=sp.u_d)
+    p = SimpleNamespace(k1=combos[0], k2=combos[1], a1=combos[2], a2=combos[3], k=0 * combos[0] + k_caution(sp), u_d=sp.u_d)
     ok = feasible_closed_form(p, sp)
     q = SimpleNamespace(**{k: (v[ok] if isinstance(v, np.ndarray) else v) for k, v in vars(p).items()})
     steps = int(3 * sp.task.horizon / sp.dt)
@@ -61,18 +68,19 @@ def scipy_cobyla(sp, warm):
     from scipy.optimize import minimize
 
     def obj(v):
-        p = SimpleNamespace(k1=v[0], k2=v[1], a1=v[2], a2=v[3], k=0.0, u_d=sp.u_d)
+        p = SimpleNamespace(k1=v[0], k2=v[1], a1=v[2], a2=v[3], k=k_caution(sp), u_d=sp.u_d)
         t = float(settling_time(p, sp.worst_states[0], sp.dt, sp.band, 3 * sp.task.horizon))
         return t if math.isfinite(t) else 1e3
 
     def con(v):
-        p = SimpleNamespace(k1=v[0], k2=v[1], a1=v[2], a2=v[3], k=0.0, u_d=sp.u_d)
+        p = SimpleNamespace(k1=v[0], k2=v[1], a1=v[2], a2=v[3], k=k_caution(sp), u_d=sp.u_d)
         m = sp.margins
         tot = p.k1 + p.k2 * sp.u_d + sp.omega_p_max
         G = p.k2 * (sp.x0 - p.a2 * math.log1p(sp.x0 / p.a2))
         tr, det = sampled_trace_det(p.k1, p.k2, p.a1, p.a2, sp.u_d, sp.dt)
         return np.array([sp.omega_max - m.turn_rate - tot, sp.validity_angle - m.sonar_validity - math.sqrt(2 * max(G, 0)),
-                         1 - m.spectral_radius - float(spectral_radius(tr, det)), min(v) - 1e-2])
+                         1 - m.spectral_radius - float(spectral_radius(tr, det)), min(v) - 1e-2,
+                         v[0] * sp.validity_angle / (v[2] + sp.validity_angle) - sp.task.turn_authority])
 
     r = minimize(obj, [warm[k] for k in ("k1", "k2", "a1", "a2")], method="COBYLA",
                  constraints=[{"type": "ineq", "fun": con}], options={"maxiter": 150, "rhobeg": 0.05})
