@@ -13,6 +13,8 @@ Linearised at the origin the loop is ``x' = u_d phi``, ``phi' = -a phi - b u_d x
   limit only bounds ``a`` and ``b`` from above, the critically / under-damped designs ``a = 2 sigma``,
   ``a^2 <= 4 b u_d^2`` lose nothing, so the best decay of the slice is the second-order cone program
   ``max a/2  s.t.  a^2 <= 4 u_d^2 b`` and the linear limits (exact while the Jury limits are inactive).
+  The turn-authority requirement is a *lower* bound on ``a``, so with it the slice can miss over-damped designs
+  (``a^2 > 4 u_d^2 b``) that meet every limit; the CasADi design is not restricted to the under-damped ones.
 
 The problem is built once with ``cp.Parameter`` s (DPP) and re-solved over a grid of ``(a1, a2)``. Each
 optimum is re-checked numerically: the poles of the linearisation, and a Lyapunov matrix ``P`` for the
