@@ -39,7 +39,7 @@ from corridornav.analysis import (
 from corridornav.analysis._io import atomic_write_text
 from corridornav.analysis.gains import gains_to_toml
 
-from .constraints import CONSTRAINT_NAMES, ConstraintValue, DesignSpec, evaluate_constraints, resolve_spec, settling_time
+from .constraints import ConstraintValue, DesignSpec, evaluate_constraints, resolve_spec, settling_time
 from .errors import DesignInfeasibleError
 from .robot import RobotProfile
 from .task import Task

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from corridornav.analysis import gains_from_dict, load_gains
+from corridornav.analysis import load_gains
 from corridornav.analysis import law
 from corridornav.analysis.backend import NUMPY
 from corridornav.analysis.linear import sampled_matrix
