@@ -140,6 +140,10 @@ def run_design(
     out = check_output_dir(out_dir)
     if isinstance(campaign, bool) or not isinstance(campaign, int) or campaign < 0:
         raise ConfigError(f"design --campaign: expected a non-negative integer, got {campaign!r}")
+    # The simulation evidence needs the deployable controller on this robot: check before any work.
+    from corridornav.design import Controller
+
+    Controller(load_gains("paper"), robot, mode="corridor")
     steps = 7 + (2 if campaign else 0)
     prog = Progress(steps, enabled=progress)
     timing: dict[str, float] = {}

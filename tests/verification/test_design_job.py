@@ -66,3 +66,9 @@ def test_design_infeasible_exit_1_no_files(tmp_path):
     assert r.returncode == 1, r.stdout + r.stderr
     assert "infeasible" in r.stderr and "omega_max" in r.stderr
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_design_robot_without_side_pairs_fails_early(tmp_path):
+    r = run("design", "--robot", "amigobot", "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 2 and "side-looking pair" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
