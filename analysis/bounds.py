@@ -111,12 +111,46 @@ def wheel_speed_sup(g: Any, track: float, omega_p_max: float = 0.0, tol: float =
     return r.upper, MaxResult(r.upper, r.lower, (math.inf, r.argmax[0]), r.boxes, r.converged)
 
 
+def _factor_lemmas() -> dict[str, bool]:
+    """The factor bounds behind eq. (8), each checked (sympy for symbolic positive a1, a2; arb for sinc)."""
+    import sympy as sp
+
+    from .backend import SYMPY
+    from .proofs import symbols
+
+    S = symbols()
+    p = S.p
+    f1 = sp.simplify(1 - sp.Abs(S.phi) / (p.a1 + sp.Abs(S.phi)))  # = a1/(a1+|phi|) > 0
+    f2 = sp.simplify(1 - sp.Abs(S.x) / (p.a2 + sp.Abs(S.x)))
+    # |sin(t)| <= t for t >= 0 (so |sinc| <= 1): t -+ sin t vanish at 0 and have derivatives 1 -+ cos t >= 0.
+    t = sp.Symbol("t", nonnegative=True)
+    sinc_ok = all(
+        sp.simplify(e.subs(t, 0)) == 0 and sp.simplify(sp.diff(e, t) - (1 - sgn * sp.cos(t))) == 0
+        for sgn, e in ((1, t - sp.sin(t)), (-1, t + sp.sin(t)))
+    )
+    return {"heading_factor_below_1": bool(f1.is_positive), "lateral_factor_below_1": bool(f2.is_positive),
+            "sinc_at_most_1": bool(sinc_ok)}
+
+
+def _speed_bound(g: Any) -> float:
+    """A rigorous upper bound of ``|u|`` over every state (arb branch and bound of the law's ``u`` and ``-u``);
+    it is ``u_d`` up to the branch-and-bound tolerance, since ``u = max(u_d - k|x|, 0) max(cos phi, 0)``."""
+    A = ARB.get()
+    xr = g.u_d / g.k if g.k > 0 else 1.0  # u = 0 beyond u_d/k; for k = 0 u does not depend on x
+    hi = interval_maximize(lambda x, phi: law.linear_speed(x, phi, g, A), [-xr, -math.pi], [xr, math.pi], tol=1e-9)
+    lo = interval_maximize(lambda x, phi: -law.linear_speed(x, phi, g, A), [-xr, -math.pi], [xr, math.pi], tol=1e-9)
+    return max(hi.upper, lo.upper)
+
+
 def check_omega_bound(g: Any, limits: Limits) -> Claim:
     """Claim ``omega_bound``: ``|omega| < k1 + k2 u_d <= omega_max`` (eq. 8)."""
     t0 = time.perf_counter()
-    bound = _paper_bound(g)
+    lemmas = _factor_lemmas()
+    u_max = _speed_bound(g)
+    # eq. (8) with the proved speed bound (u_d up to 1e-9): |omega| < k1 + k2 max|u|, decided exactly
+    bound = Fraction(g.k1) + Fraction(g.k2) * Fraction(max(u_max, g.u_d))
     wmax = Fraction(limits.omega_max)
-    holds = bound <= wmax
+    holds = bound <= wmax and all(lemmas.values())
     margin = float(wmax - bound)
     tight, res = omega_sup(g)
     # for k = 0 the sup is approached as |x| -> inf (argmax x = inf): evaluate the law at a huge finite x instead
@@ -124,8 +158,9 @@ def check_omega_bound(g: Any, limits: Limits) -> Claim:
     worst = {"x_tilde": res.argmax[0], "phi": res.argmax[1], "omega": float(law.law(xw, res.argmax[1], g, NUMPY)[1])}
     detail = (
         f"k1 + k2 u_d = {float(bound):.6g} rad/s against omega_max = {limits.omega_max:.6g} rad/s: margin {margin:+.4g} rad/s "
-        f"(decided exactly). Each factor of eq. (8) is bounded symbolically: |phi|/(a1+|phi|) < 1, |x|/(a2+|x|) < 1, "
-        f"|sin(phi)/phi| <= 1, 0 <= u <= u_d. The bound is not attained: the largest |omega| the law produces in any "
+        f"(decided exactly). The factors of eq. (8): |phi|/(a1+|phi|) < 1 and |x|/(a2+|x|) < 1 (sympy, symbolic a1, a2 > 0), "
+        f"|sin(phi)/phi| <= 1 (sympy: t -+ sin t = 0 at 0 with derivative 1 -+ cos t >= 0), |u| <= {u_max:.9g} m/s (u_d up to the tolerance; arb branch and "
+        f"bound of u = max(u_d - k|x|, 0) max(cos phi, 0)): {'all checked' if all(lemmas.values()) else 'NOT all checked: ' + str(lemmas)}. The bound is not attained: the largest |omega| the law produces in any "
         f"state is at most {tight:.4g} rad/s (interval branch and bound), reached near "
         f"x_tilde = {worst['x_tilde']:.3g} m, phi = {worst['phi']:.3g} rad."
     )
@@ -149,6 +184,7 @@ def check_omega_bound(g: Any, limits: Limits) -> Claim:
         detail=detail,
         assumptions=("0 <= u <= u_d: eq. (9) kept in [0, u_d] (analysis/law.py linear_speed)",),
         evidence={"k1_plus_k2_ud": float(bound), "omega_max": limits.omega_max, "rigorous_sup_on_operating_set": tight,
+                  "factor_lemmas": lemmas, "speed_bound": u_max,
                   "sup_lower": res.lower, "boxes": res.boxes, "worst_state": worst,
                   "bound_latex": r"|\omega| \le k_1\frac{|\varphi|}{a_1+|\varphi|} + k_2\frac{|\tilde x|\,u}{a_2+|\tilde x|}\left|\frac{\sin\varphi}{\varphi}\right| < k_1 + k_2 u_d"},
         counterexample=cex,
