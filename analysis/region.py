@@ -158,7 +158,9 @@ def check_certified_region(gains: Any, limits: Limits, envelope: tuple[float, fl
     env_ok, env_v = True, None
     if envelope is not None:
         env_v = float(law.lyapunov(envelope[0], envelope[1], gains, NUMPY))  # max of V on the box (V grows in |x|, |phi|)
-        env_ok = env_v <= reg.c
+        # up to floating-point rounding: a clearance such as 1.40/2 - 0.25 is 0.44999999999999996 m,
+        # so an envelope "at the wall" (0.45 m) would otherwise fail by 1e-17
+        env_ok = env_v <= reg.c * (1 + 1e-12)
     holds = bool(reg.c > 0 and ok_iv and ok_sample and env_ok)
     levels_txt = ", ".join(f"{k} {v:.5g}" for k, v in reg.levels.items())
     detail = (
