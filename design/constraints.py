@@ -19,7 +19,12 @@ Each constraint has a stable name a failure can cite (:data:`CONSTRAINT_NAMES`):
   headings that avoidance manoeuvres, doors and corners leave it with (``k_phi(phi) phi`` is increasing in
   ``|phi|``, so this is the smallest rate over ``phi_v <= |phi|``);
 - ``caution``: ``caution u_d <= k x_op``: eq. (9) slows the robot by at least that fraction of ``u_d`` at the
-  wall clearance.
+  wall clearance;
+- ``noise_gain``: ``max(k1/a1 / cap_h, k2 u_d/a2 / cap_l) <= 1``: the slopes of eq. (7) at the origin (the gains
+  from an estimate error to ``omega``) stay below the task's caps (off when both caps are 0).
+
+With the task's ``turn_rate_bound = "tight"``, ``turn_rate`` and ``wheel_speed`` use the law's actual
+``sup |omega|`` over every state (interval branch and bound) instead of eq. (8)'s ``k1 + k2 u_d``.
 
 The design point is described by :class:`DesignSpec` (robot + task resolved to numbers).
 """
@@ -53,10 +58,19 @@ __all__ = [
     "settling_time",
     "chatter_sup",
     "heading_authority",
+    "TurnRateGrid",
+    "turn_rate_grid",
+    "omega_sup_tight",
+    "GRID_GAP",
+    "noise_gain_value",
 ]
 
+#: rad/s kept free below the budget on the state grid of the tight turn-rate bound, for the gaps between grid
+#: points (the rigorous re-check decides; the tuner multiplies it by 4 and re-solves when the re-check refutes).
+GRID_GAP = 0.004
+
 CONSTRAINT_NAMES = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity", "wall_contact", "sampled_data",
-                    "no_chatter", "turn_authority", "caution")
+                    "no_chatter", "turn_authority", "caution", "noise_gain")
 
 
 @dataclass(frozen=True)
@@ -308,19 +322,112 @@ def heading_authority(k1: Any, a1: Any, phi: float) -> Any:
     return k1 * abs(phi) / (a1 + abs(phi))
 
 
+@dataclass(frozen=True)
+class TurnRateGrid:
+    """A grid of states on which ``omega = -(k1 f1 + k2 f2)`` is linear in ``(k1, k2)`` (eq. 7 with eq. 9).
+
+    ``f1 = phi/(a1 + |phi|)`` and ``f2 = c2/(a2 + |x|)`` with ``c2 = x u(x, phi) sinc(phi)``,
+    ``u = max(u_d - k_min |x|, 0) max(cos phi, 0)`` (eq. 9 at the smallest ``k`` the task allows).
+
+    ``|omega|`` at a state is non-increasing in ``k`` in the sense that matters: for ``k >= k_min`` it lies between
+    the heading term alone (the grid's ``x = 0`` column) and its value at ``k_min``, so the grid at ``k_min``
+    covers every ``k >= k_min``. ``omega(-x, -phi) = -omega(x, phi)``: only ``phi >= 0`` is gridded.
+
+    Attributes
+    ----------
+    x, phi, c2 : ndarray, shape (n,)
+        States (m, rad) and the ``(a1, a2)``-independent factor of ``f2`` (m^2/s).
+    k_min : float, 1/s
+    """
+
+    x: np.ndarray
+    phi: np.ndarray
+    c2: np.ndarray
+    k_min: float
+
+    def features(self, a1: Any, a2: Any) -> tuple[Any, Any]:
+        """``(f1, f2)`` on the grid for ``(a1, a2)`` (floats -> ndarray shape (n,); CasADi symbols work too)."""
+        return self.phi / (a1 + self.phi), self.c2 / (a2 + np.abs(self.x))
+
+    def prune(self, a1s: Any, a2s: Any) -> "TurnRateGrid":
+        """The states that are a vertex of the convex hull of ``{+-(a1 f1, a2 f2)}`` for some ``(a1, a2)`` of
+        ``a1s x a2s``: for those ``(a1, a2)`` the constraint ``|k1 f1 + k2 f2| <= W`` on them is the constraint on
+        the whole grid (``max_i |g_i . v|`` is the support function of that hull); in between it is an
+        approximation that the grid-gap margin and the rigorous re-check cover."""
+        from scipy.spatial import ConvexHull
+
+        n = self.x.size
+        keep = np.zeros(n, bool)
+        for a1 in np.atleast_1d(a1s):
+            for a2 in np.atleast_1d(a2s):
+                f1, f2 = self.features(float(a1), float(a2))
+                G = np.column_stack([a1 * f1, a2 * f2])
+                try:
+                    v = ConvexHull(np.vstack([G, -G])).vertices
+                except Exception:  # degenerate hull (collinear rows): keep the extreme rows
+                    v = np.array([np.argmax(np.abs(G[:, 0]) + np.abs(G[:, 1]))])
+                keep[v % n] = True
+        keep[np.argmax(self.phi)] = True
+        return TurnRateGrid(x=self.x[keep], phi=self.phi[keep], c2=self.c2[keep], k_min=self.k_min)
+
+    def sup(self, k1: float, k2: float, a1: float, a2: float) -> float:
+        """``max |omega|`` over the grid (rad/s; sampled, a lower bound of the supremum)."""
+        f1, f2 = self.features(a1, a2)
+        return float(np.max(np.abs(k1 * f1 + k2 * f2)))
+
+
+def turn_rate_grid(spec: DesignSpec, n_phi: int = 49, n_x: int = 49) -> TurnRateGrid:
+    """The state grid of the tight turn-rate bound for ``spec`` (``|phi| <= pi``, ``|x| <= u_d/k_min``).
+
+    ``k_min = caution u_d/x_op`` is the smallest ``k`` the task allows; with ``k_min = 0`` the x-range is
+    ``|x| <= 1000 m`` (``|x|/(a2 + |x|)`` tends to 1; the grid-gap margin and the rigorous re-check cover the rest).
+    The x-points are denser near ``x = 0`` (where ``|x|/(a2 + |x|)`` varies) and include ``x = 0``.
+    """
+    k_min = spec.task.caution * spec.u_d / spec.x_op if spec.task.caution > 0 else 0.0
+    x_hi = spec.u_d / k_min if k_min > 0 else 1000.0
+    t = np.linspace(-1.0, 1.0, n_x | 1)
+    xs = x_hi * np.sign(t) * np.abs(t) ** 2
+    ps = np.linspace(0.0, math.pi, n_phi)
+    X, P = np.meshgrid(xs, ps)
+    X, P = X.ravel(), P.ravel()
+    u = np.maximum(spec.u_d - k_min * np.abs(X), 0.0) * np.maximum(np.cos(P), 0.0)
+    c2 = X * u * np.sinc(P / math.pi)
+    return TurnRateGrid(x=X, phi=P, c2=c2, k_min=float(k_min))
+
+
+def omega_sup_tight(gains: Any) -> float:
+    """Rigorous upper bound of ``sup |omega|`` over every state (rad/s; arb branch and bound,
+    :func:`corridornav.analysis.bounds.omega_sup`)."""
+    from corridornav.analysis.bounds import omega_sup
+
+    return float(omega_sup(gains)[0])
+
+
 def evaluate_constraints(gains: GainSet, spec: DesignSpec) -> dict[str, ConstraintValue]:
     """Every named constraint of :data:`CONSTRAINT_NAMES` on ``gains`` (numeric; see the module docstring)."""
     g, m = gains, spec.margins
     wp = spec.omega_p_max
-    tot = g.k1 + g.k2 * g.u_d + wp
     out: dict[str, ConstraintValue] = {}
-    out["turn_rate"] = ConstraintValue(
-        "turn_rate", tot, spec.omega_max, spec.omega_max - tot, m.turn_rate, "rad/s", "exact-arithmetic",
-        f"k1 + k2 u_d + max|omega_p| = {g.k1:.4g} + {g.k2:.4g}*{g.u_d:.4g} + {wp:.4g} = {tot:.4g} rad/s")
+    if spec.task.turn_rate_bound == "tight":
+        sup = omega_sup_tight(g)
+        tot = sup + wp
+        method = "interval-rigorous"
+        what = "sup|omega| + max|omega_p|"
+        out["turn_rate"] = ConstraintValue(
+            "turn_rate", tot, spec.omega_max, spec.omega_max - tot, m.turn_rate, "rad/s", method,
+            f"sup|omega| over every state + max|omega_p| = {sup:.4g} + {wp:.4g} = {tot:.4g} rad/s (interval branch and "
+            f"bound; eq. (8)'s k1 + k2 u_d = {g.k1 + g.k2 * g.u_d:.4g} rad/s is not required with turn_rate_bound = 'tight')")
+    else:
+        tot = g.k1 + g.k2 * g.u_d + wp
+        method = "exact-arithmetic"
+        what = "k1 + k2 u_d + max|omega_p|"
+        out["turn_rate"] = ConstraintValue(
+            "turn_rate", tot, spec.omega_max, spec.omega_max - tot, m.turn_rate, "rad/s", method,
+            f"k1 + k2 u_d + max|omega_p| = {g.k1:.4g} + {g.k2:.4g}*{g.u_d:.4g} + {wp:.4g} = {tot:.4g} rad/s")
     ws = g.u_d + tot * spec.track_width / 2
     out["wheel_speed"] = ConstraintValue(
-        "wheel_speed", ws, spec.wheel_speed_max, spec.wheel_speed_max - ws, m.wheel_speed, "m/s", "exact-arithmetic",
-        f"u_d + (k1 + k2 u_d + max|omega_p|) track/2 = {ws:.4g} m/s (sufficient bound of u + |omega| track/2)")
+        "wheel_speed", ws, spec.wheel_speed_max, spec.wheel_speed_max - ws, m.wheel_speed, "m/s", method,
+        f"u_d + ({what}) track/2 = {ws:.4g} m/s (sufficient bound of u + |omega| track/2)")
     fm = g.k * spec.x_op
     out["forward_motion"] = ConstraintValue(
         "forward_motion", fm, g.u_d, g.u_d - fm, m.forward_motion * g.u_d, "m/s", "exact-arithmetic",
@@ -355,4 +462,16 @@ def evaluate_constraints(gains: GainSet, spec: DesignSpec) -> dict[str, Constrai
     out["caution"] = ConstraintValue(
         "caution", creq, fm, fm - creq, 0.0, "m/s", "exact-arithmetic",
         f"k x_op = {fm:.4g} m/s slow-down at the wall clearance against the required caution u_d = {creq:.4g} m/s")
+    out["noise_gain"] = noise_gain_value(g, spec)
     return out
+
+
+def noise_gain_value(g: Any, spec: DesignSpec) -> ConstraintValue:
+    """Constraint ``noise_gain`` on ``g``: ``max(k1/a1 / cap_h, k2 u_d/a2 / cap_l) <= 1`` (a cap of 0 is off)."""
+    ch, cl = spec.task.noise_gain_heading, spec.task.noise_gain_lateral
+    sh, sl = g.k1 / g.a1, g.k2 * g.u_d / g.a2
+    val = max(sh / ch if ch > 0 else 0.0, sl / cl if cl > 0 else 0.0)
+    caps = (f"caps {ch:.4g} 1/s and {cl:.4g} 1/(m s)" if ch > 0 and cl > 0 else
+            f"cap {ch:.4g} 1/s on k1/a1" if ch > 0 else f"cap {cl:.4g} 1/(m s) on k2 u_d/a2" if cl > 0 else "no cap (off)")
+    return ConstraintValue("noise_gain", val, 1.0, 1.0 - val, 0.0, "1 (fraction of the cap)", "exact-arithmetic",
+                           f"slopes of eq. (7) at the origin: k1/a1 = {sh:.4g} 1/s, k2 u_d/a2 = {sl:.4g} 1/(m s); {caps}")

@@ -14,6 +14,9 @@ Example TOML (every key optional; the values shown are the defaults of the paper
     avoidance_allowance = 0.55   # rad/s of turn rate reserved for obstacle avoidance (eq. 11)
     turn_authority = 0.12        # rad/s the heading term must command at |phi| = the sonar validity angle
     caution = 0.45               # fraction of u_d the robot slows down by at the wall clearance (k of eq. 9)
+    noise_gain_heading = 0.0     # 1/s: cap on k1/a1, the gain from a heading-estimate error to omega (0: off)
+    noise_gain_lateral = 0.0     # 1/(m s): cap on k2 u_d/a2, the gain from a lateral-estimate error to omega (0: off)
+    turn_rate_bound = "eq8"      # "eq8": k1 + k2 u_d (+ allowance) <= omega_max; "tight": sup over states of |omega|
 
     [margins]
     turn_rate = 0.02             # rad/s below omega_max
@@ -34,7 +37,11 @@ from corridornav.analysis._io import ConfigError, builtin_names, check_keys, che
 
 from .robot import RobotProfile
 
-__all__ = ["Task", "Margins", "load_task", "task_from_dict", "builtin_tasks"]
+__all__ = ["TURN_RATE_BOUNDS", "Task", "Margins", "load_task", "task_from_dict", "builtin_tasks"]
+
+
+#: How the turn-rate constraint bounds ``|omega|`` (:attr:`Task.turn_rate_bound`).
+TURN_RATE_BOUNDS = ("eq8", "tight")
 
 
 @dataclass(frozen=True)
@@ -108,6 +115,18 @@ class Task:
         Fraction of ``u_d`` by which eq. (9) slows the robot at the wall clearance:
         ``k x_op >= caution u_d`` (constraint ``caution``; the paper's gains with ``k = 0.3``: 0.45). Full
         speed at the wall (``k = 0``) collides at the wall-following corner in simulation. 0: off.
+    noise_gain_heading, noise_gain_lateral : float, 1/s and 1/(m s)
+        Caps on the slopes of eq. (7) at the origin, the gains from an estimate error to ``omega``:
+        ``k1/a1 <= noise_gain_heading`` (rad/s per rad of heading error) and ``k2 u_d/a2 <= noise_gain_lateral``
+        (rad/s per m of lateral error) (constraint ``noise_gain``). Steep slopes amplify the sonar/odometry
+        estimate noise (the paper's gains: 0.4 and 0.12). 0: off (default).
+    turn_rate_bound : {"eq8", "tight"}
+        How the turn-rate and wheel-speed constraints bound ``|omega|``: ``"eq8"`` by eq. (8),
+        ``k1 + k2 u_d`` (each factor bounded separately, very conservative; the claim
+        ``omega_bound_with_avoidance`` then holds too), or ``"tight"`` by the law's actual ``sup |omega|`` over
+        every state (linear in ``(k1, k2)`` on a state grid for fixed ``(a1, a2, k)``; re-checked by the
+        interval-rigorous claim ``turn_rate_limit``; ``omega_bound_with_avoidance`` may then fail, as it does for
+        the paper's gains). Default ``"eq8"`` (see docs/tuning.md).
     settle_tol : float
         Band of the settling time: ``|x_tilde| <= settle_tol envelope_x`` (and, with ``settle_on = "state"``,
         ``|phi| <= settle_tol validity_angle``).
@@ -134,6 +153,9 @@ class Task:
     avoidance_allowance: float = 0.55
     turn_authority: float = 0.12
     caution: float = 0.45
+    noise_gain_heading: float = 0.0
+    noise_gain_lateral: float = 0.0
+    turn_rate_bound: str = "eq8"
     settle_tol: float = 0.02
     settle_on: str = "x_tilde"
     robustness: float = 0.01
@@ -172,6 +194,10 @@ class Task:
         r = check_number(self.robustness, "Task.robustness", nonnegative=True)
         if r >= 0.5:
             raise ConfigError(f"Task.robustness: expected a fraction below 0.5, got {r!r}")
+        check_number(self.noise_gain_heading, "Task.noise_gain_heading", unit="1/s", nonnegative=True)
+        check_number(self.noise_gain_lateral, "Task.noise_gain_lateral", unit="1/(m s)", nonnegative=True)
+        if self.turn_rate_bound not in TURN_RATE_BOUNDS:
+            raise ConfigError(f"Task.turn_rate_bound: expected 'eq8' or 'tight', got {self.turn_rate_bound!r}")
         if self.settle_on not in ("x_tilde", "state"):
             raise ConfigError(f"Task.settle_on: expected 'x_tilde' or 'state', got {self.settle_on!r}")
         if not isinstance(self.margins, Margins):
@@ -233,6 +259,9 @@ class Task:
         d["avoidance_allowance"] = self.avoidance_allowance
         d["turn_authority"] = self.turn_authority
         d["caution"] = self.caution
+        d["noise_gain_heading"] = self.noise_gain_heading
+        d["noise_gain_lateral"] = self.noise_gain_lateral
+        d["turn_rate_bound"] = self.turn_rate_bound
         d["settle_tol"] = self.settle_tol
         d["settle_on"] = self.settle_on
         d["robustness"] = self.robustness
@@ -245,7 +274,8 @@ class Task:
 
 
 _TOP = ("name", "description", "corridor_width", "wall_distance", "u_d", "u_d_max", "envelope_x", "envelope_phi_deg",
-        "avoidance_allowance", "turn_authority", "caution", "settle_tol", "settle_on", "robustness", "horizon", "margins")
+        "avoidance_allowance", "turn_authority", "caution", "noise_gain_heading",
+        "noise_gain_lateral", "turn_rate_bound", "settle_tol", "settle_on", "robustness", "horizon", "margins")
 _MARGINS = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity_deg", "spectral_radius", "chatter")
 
 
@@ -282,7 +312,8 @@ def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
     for key, unit in (("u_d_max", "m/s"), ("horizon", "s")):
         if key in data:
             kw[key] = check_number(data[key], f"task.{key}", unit=unit, positive=True)
-    for key, unit in (("envelope_x", "m"), ("avoidance_allowance", "rad/s"), ("turn_authority", "rad/s")):
+    for key, unit in (("envelope_x", "m"), ("avoidance_allowance", "rad/s"), ("turn_authority", "rad/s"),
+                      ("noise_gain_heading", "1/s"), ("noise_gain_lateral", "1/(m s)")):
         if key in data:
             kw[key] = check_number(data[key], f"task.{key}", unit=unit, nonnegative=True)
     if "envelope_phi_deg" in data:
@@ -298,6 +329,10 @@ def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
         if data["settle_on"] not in ("x_tilde", "state"):
             raise ConfigError(f"task.settle_on: expected \"x_tilde\" or \"state\", got {data['settle_on']!r}")
         kw["settle_on"] = data["settle_on"]
+    if "turn_rate_bound" in data:
+        if data["turn_rate_bound"] not in TURN_RATE_BOUNDS:
+            raise ConfigError(f"task.turn_rate_bound: expected \"eq8\" or \"tight\", got {data['turn_rate_bound']!r}")
+        kw["turn_rate_bound"] = data["turn_rate_bound"]
     if "margins" in data:
         m = data["margins"]
         if not isinstance(m, dict):

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .constraints import DesignSpec
+from .constraints import GRID_GAP, DesignSpec, turn_rate_grid
 
 __all__ = ["SliceResult", "ConvexSlices", "slice_closed_form", "elastic_diagnosis"]
 
@@ -113,10 +113,11 @@ class ConvexSlices:
         cvxpy solver (default Clarabel).
     """
 
-    def __init__(self, spec: DesignSpec, solver: str = "CLARABEL") -> None:
+    def __init__(self, spec: DesignSpec, solver: str = "CLARABEL", grid_gap: float = GRID_GAP) -> None:
         import cvxpy as cp
 
-        self.spec, self.solver = spec, solver
+        self.spec, self.solver, self.grid_gap = spec, solver, grid_gap
+        self.tight = spec.task.turn_rate_bound == "tight"
         u, dt = spec.u_d, spec.dt
         r = 1.0 - spec.margins.spectral_radius
         self.a = cp.Variable(name="a", nonneg=True)  # k1/a1, 1/s
@@ -130,12 +131,22 @@ class ConvexSlices:
         cs = sonar_level(spec)
         tr = 2 - self.a * dt - self.b * u**2 * dt**2 / 2
         det = 1 - self.a * dt + self.b * u**2 * dt**2 / 2
+        if self.tight:
+            # omega on the grid is G @ (a, b) with G = [a1 f1, a2 f2]: a Parameter matrix keeps the problem DPP
+            self.state_grid = turn_rate_grid(spec)
+            self.p_G = cp.Parameter((_HULL_ROWS, 2), name="grid_features")
+            om = self.p_G @ cp.hstack([self.a, self.b])
+            turn = {"turn_rate": om <= budget["turn_rate"] - grid_gap, "wheel_speed": om <= budget["wheel_speed"] - grid_gap}
+        else:
+            turn = {"turn_rate": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["turn_rate"],
+                    "wheel_speed": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["wheel_speed"]}
         self.named = {
-            "turn_rate": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["turn_rate"],
-            "wheel_speed": self.p_a1 * self.a + u * self.p_a2 * self.b <= budget["wheel_speed"],
+            **turn,
             "sonar_validity": self.p_g * self.b <= cs,
             "wall_contact": self.p_h * self.b >= spec.phi0**2 / 2,
             "turn_authority": self.p_auth * self.a >= spec.task.turn_authority,
+            "noise_gain": self.a <= (spec.task.noise_gain_heading if spec.task.noise_gain_heading > 0 else 1e6),
+            "noise_gain_lateral": u * self.b <= (spec.task.noise_gain_lateral if spec.task.noise_gain_lateral > 0 else 1e6),
             "sampled_data_det": det <= r * r,
             "sampled_data_tr+": tr <= r + det / r,
             "sampled_data_tr-": -tr <= r + det / r,
@@ -156,6 +167,9 @@ class ConvexSlices:
         self.p_g.value = float(a2 * _g1(a2, sp.x0))
         self.p_h.value = float(a2 * max(_g1(a2, sp.clearance) - _g1(a2, sp.x0), 0.0))
         self.p_auth.value = float(a1 * sp.validity_angle / (a1 + sp.validity_angle))
+        if self.tight:
+            f1, f2 = self.state_grid.features(float(a1), float(a2))
+            self.p_G.value = hull_rows(np.column_stack([a1 * f1, a2 * f2]), _HULL_ROWS)
         t0 = time.perf_counter()
         try:
             self.problem.solve(solver=self.solver)
@@ -174,6 +188,29 @@ class ConvexSlices:
     def grid(self, a1s: Any, a2s: Any) -> list[SliceResult]:
         """Optima over the grid ``a1s x a2s``."""
         return [self.solve(float(a1), float(a2)) for a1 in a1s for a2 in a2s]
+
+
+_HULL_ROWS = 160
+
+
+def hull_rows(G: np.ndarray, rows: int) -> np.ndarray:
+    """The rows of ``[G; -G]`` that matter for ``|G v| <= W`` (v in R^2), padded to ``rows`` rows.
+
+    ``max_i |g_i . v|`` is the support function of the convex hull of ``{+-g_i}``, so the constraint on the
+    hull's vertices is the constraint on every row (exact, not an approximation). Padding repeats a vertex.
+    Raises ``RuntimeError`` if the hull has more than ``rows`` vertices (a construction error).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.vstack([G, -G])
+    try:
+        v = pts[ConvexHull(pts).vertices]
+    except QhullError:  # degenerate (all rows on a line, e.g. a2 f2 = 0): the two extreme points suffice
+        i = np.argmax(np.abs(pts @ np.array([1.0, math.pi])))
+        v = np.vstack([pts[i], -pts[i]]) if np.linalg.matrix_rank(pts) <= 1 else pts
+    if len(v) > rows:  # pragma: no cover
+        raise RuntimeError(f"hull_rows: expected at most {rows} hull vertices, got {len(v)}")
+    return np.vstack([v, np.repeat(v[:1], rows - len(v), axis=0)])
 
 
 def _recheck(a: float, b: float, u: float, sigma: float) -> bool:
@@ -211,27 +248,35 @@ def elastic_diagnosis(spec: DesignSpec, a1: float, a2: float, min_decay: float =
     r = 1.0 - spec.margins.spectral_radius
     a, b = cp.Variable(nonneg=True), cp.Variable(nonneg=True)
     s = {n: cp.Variable(nonneg=True, name=n) for n in ("turn_rate", "wheel_speed", "sonar_validity", "sampled_data",
-                                                       "turn_authority")}
+                                                       "turn_authority", "noise_gain")}
     bud = turn_budget(spec)
     cs = sonar_level(spec)
     g1 = a2 * _g1(a2, spec.x0)
     tr = 2 - a * dt - b * u**2 * dt**2 / 2
     det = 1 - a * dt + b * u**2 * dt**2 / 2
+    if spec.task.turn_rate_bound == "tight":
+        f1, f2 = turn_rate_grid(spec).features(a1, a2)
+        lhs = cp.max(cp.abs(a1 * f1 * a + a2 * f2 * b))
+        bud = {n: v - GRID_GAP for n, v in bud.items()}
+    else:
+        lhs = a1 * a + u * a2 * b
     named = {
-        "turn_rate": [a1 * a + u * a2 * b <= bud["turn_rate"] + s["turn_rate"]],
-        "wheel_speed": [a1 * a + u * a2 * b <= bud["wheel_speed"] + s["wheel_speed"]],
+        "turn_rate": [lhs <= bud["turn_rate"] + s["turn_rate"]],
+        "wheel_speed": [lhs <= bud["wheel_speed"] + s["wheel_speed"]],
         "sonar_validity": [g1 * b <= cs + s["sonar_validity"]],
         "sampled_data": [det <= r * r + s["sampled_data"], tr <= r + det / r + s["sampled_data"],
                          -tr <= r + det / r + s["sampled_data"]],
         "turn_authority": [a1 * spec.validity_angle / (a1 + spec.validity_angle) * a
                            >= spec.task.turn_authority - s["turn_authority"]],
+        "noise_gain": [a <= (spec.task.noise_gain_heading or 1e6) * (1 + s["noise_gain"]),
+                       u * b <= (spec.task.noise_gain_lateral or 1e6) * (1 + s["noise_gain"])],
     }
     cons = [c for v in named.values() for c in v] + [cp.square(a) <= 4 * u**2 * b, a >= 2 * min_decay]
     if only is not None:
         cons += [s[n] == 0 for n in s if n != only]
     scale = {"turn_rate": max(spec.omega_max, 1e-6), "wheel_speed": max(spec.omega_max, 1e-6),
              "sonar_validity": max(spec.validity_angle**2 / 2, 1e-9), "sampled_data": 0.01,
-             "turn_authority": max(spec.omega_max, 1e-6)}
+             "turn_authority": max(spec.omega_max, 1e-6), "noise_gain": 1.0}
     prob = cp.Problem(cp.Minimize(sum(s[n] / scale[n] for n in s) - 1e-6 * a), cons)
     try:
         prob.solve(solver="CLARABEL")

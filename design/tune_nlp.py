@@ -38,7 +38,7 @@ import numpy as np
 from corridornav.analysis import law
 from corridornav.analysis.backend import CASADI
 
-from .constraints import DesignSpec
+from .constraints import GRID_GAP, DesignSpec, turn_rate_grid
 
 __all__ = ["OBJECTIVES", "NLPResult", "ShootingProblem", "solve_nlp"]
 
@@ -84,7 +84,7 @@ class ShootingProblem:
     different settling bands (only variable bounds change, so the Ipopt instance is reused)."""
 
     def __init__(self, spec: DesignSpec, objective: str = "settling", horizon: float | None = None, max_iter: int = 80,
-                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.25) -> None:
+                 warm: dict[str, float] | None = None, max_cpu_time: float = 0.25, grid_gap: float = GRID_GAP) -> None:
         import casadi as ca
 
         if objective not in OBJECTIVES:
@@ -130,8 +130,19 @@ class ShootingProblem:
 
         k1, k2, a1, a2, k, ud = (P[i] for i in range(6))
         wp = spec.omega_p_max
-        add(k1 + k2 * ud + wp, -ca.inf, spec.omega_max - m.turn_rate - eps)  # turn_rate
-        add(ud + (k1 + k2 * ud + wp) * spec.track_width / 2, -ca.inf, spec.wheel_speed_max - m.wheel_speed - eps)  # wheel_speed
+        if spec.task.turn_rate_bound == "tight":
+            # omega on the state grid (at the smallest k allowed: covers every larger k, see TurnRateGrid)
+            # the states that are hull vertices for some (a1, a2) of a 15 x 15 log grid (see TurnRateGrid.prune)
+            grid = turn_rate_grid(spec).prune(np.geomspace(0.01, 10.0, 15), np.geomspace(0.01, 20.0, 15))
+            om_g = k1 * ca.DM(grid.phi) / (a1 + ca.DM(grid.phi)) + k2 * ca.DM(grid.c2) / (a2 + ca.DM(np.abs(grid.x)))
+            w_turn = spec.omega_max - m.turn_rate - wp - grid_gap - eps
+            w_wheel = (spec.wheel_speed_max - m.wheel_speed - ud) / (spec.track_width / 2) - wp - grid_gap - eps
+            add(om_g, -w_turn, w_turn)  # turn_rate
+            add(om_g - w_wheel, -ca.inf, 0.0)  # wheel_speed (u_d may be a variable)
+            add(-om_g - w_wheel, -ca.inf, 0.0)
+        else:
+            add(k1 + k2 * ud + wp, -ca.inf, spec.omega_max - m.turn_rate - eps)  # turn_rate
+            add(ud + (k1 + k2 * ud + wp) * spec.track_width / 2, -ca.inf, spec.wheel_speed_max - m.wheel_speed - eps)  # wheel_speed
         add(k * spec.x_op - (1 - m.forward_motion) * ud, -ca.inf, -eps)  # forward_motion
         v_env = law.lyapunov(spec.x0, spec.phi0, ns, CASADI.get())
         th = spec.validity_angle - m.sonar_validity - eps
@@ -142,6 +153,10 @@ class ShootingProblem:
         pv, w_min = spec.validity_angle, spec.task.turn_authority
         if w_min > 0:
             add(w_min * (a1 + pv) - k1 * pv, -ca.inf, -eps)  # turn_authority
+        if spec.task.noise_gain_heading > 0:
+            add(k1 - spec.task.noise_gain_heading * a1, -ca.inf, -eps)  # noise_gain (heading slope k1/a1)
+        if spec.task.noise_gain_lateral > 0:
+            add(k2 * ud - spec.task.noise_gain_lateral * a2, -ca.inf, -eps)  # noise_gain (lateral slope k2 u_d/a2)
         add(det - R * R, -ca.inf, 0.0)  # sampled_data (Jury, radius R)
         add(tr - R - det / R, -ca.inf, 0.0)
         add(-tr - R - det / R, -ca.inf, 0.0)

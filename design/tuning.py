@@ -39,7 +39,7 @@ from corridornav.analysis import (
 from corridornav.analysis._io import atomic_write_text
 from corridornav.analysis.gains import gains_to_toml
 
-from .constraints import ConstraintValue, DesignSpec, evaluate_constraints, resolve_spec, settling_time
+from .constraints import GRID_GAP, ConstraintValue, DesignSpec, evaluate_constraints, resolve_spec, settling_time
 from .errors import DesignInfeasibleError
 from .robot import RobotProfile
 from .task import Task
@@ -57,6 +57,14 @@ RECHECK_CLAIMS = {
     "certified_region": "wall_contact",
     "linearisation": "sampled_data",
 }
+
+
+def _not_required(task: Task) -> tuple[str, ...]:
+    """Re-check claims the design does not promise: eq. (8), with and without avoidance, under
+    ``turn_rate_bound = "tight"`` (the interval-rigorous ``turn_rate_limit`` and ``wheel_speed_bound`` decide)."""
+    return ("omega_bound", "omega_bound_with_avoidance") if task.turn_rate_bound == "tight" else ()
+
+
 A1_GRID = np.geomspace(0.05, 5.0, 7)
 A2_GRID = np.geomspace(0.05, 10.0, 7)
 
@@ -187,6 +195,7 @@ _RELAX = {
         f"(now {math.degrees(sp.validity_angle):.3g}) or shrink the envelope (x0 = {sp.x0:.3g} m)"),
     "turn_authority": lambda sp, s: (f"lower the task's turn_authority by {s:.3g} rad/s (to "
                                      f"{max(sp.task.turn_authority - s, 0.0):.4g})"),
+    "noise_gain": lambda sp, s: f"raise the task's noise-gain caps by {100 * s:.3g} %",
     "sampled_data": lambda sp, s: (f"lower the spectral-radius margin ({sp.margins.spectral_radius:.3g}) or the control period "
                                    f"dt = {sp.dt:g} s"),
 }
@@ -198,7 +207,7 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
     best_cost = math.inf
     best_slice = (math.nan, math.nan)
     scale = {"turn_rate": spec.omega_max, "wheel_speed": spec.omega_max, "sonar_validity": spec.validity_angle**2 / 2,
-             "sampled_data": 0.01, "turn_authority": spec.omega_max}
+             "sampled_data": 0.01, "turn_authority": spec.omega_max, "noise_gain": 1.0}
     for s in slices:
         d = elastic_diagnosis(spec, s.a1, s.a2)
         if d.get("status") != "optimal":
@@ -225,13 +234,18 @@ def _diagnose_slices(spec: DesignSpec, slices: list[SliceResult]) -> DesignInfea
         relax.insert(0, f"lower u_d below {ud_ok:.3g} m/s")
     bud = turn_budget(spec)
     parts = {
-        "turn_rate": f"the turn-rate limit needs k1 + {spec.u_d:g} k2 <= {bud['turn_rate']:.4g} rad/s (omega_max = "
-                     f"{spec.omega_max:.4g} rad/s at u_d = {spec.u_d:g} m/s, after the avoidance allowance and the margin)",
-        "wheel_speed": f"the wheel-speed limit needs k1 + {spec.u_d:g} k2 <= {bud['wheel_speed']:.4g} rad/s",
+        "turn_rate": (f"the turn-rate limit needs sup |omega| <= {bud['turn_rate']:.4g} rad/s over every state (omega_max = "
+                      if spec.task.turn_rate_bound == "tight" else
+                      f"the turn-rate limit needs k1 + {spec.u_d:g} k2 <= {bud['turn_rate']:.4g} rad/s (omega_max = ")
+                     + f"{spec.omega_max:.4g} rad/s at u_d = {spec.u_d:g} m/s, after the avoidance allowance and the margin)",
+        "wheel_speed": ("the wheel-speed limit needs sup |omega|" if spec.task.turn_rate_bound == "tight" else
+                        f"the wheel-speed limit needs k1 + {spec.u_d:g} k2") + f" <= {bud['wheel_speed']:.4g} rad/s",
         "sonar_validity": f"the sonar validity ({math.degrees(spec.validity_angle):.3g} deg) caps the lateral gain k2 for an "
                           f"initial error of {spec.x0:.3g} m",
         "turn_authority": f"the turn authority needs k1 phi_v/(a1 + phi_v) >= {spec.task.turn_authority:.4g} rad/s at the "
                           f"sonar validity angle {math.degrees(spec.validity_angle):.3g} deg",
+        "noise_gain": f"the noise-gain caps need k1/a1 <= {spec.task.noise_gain_heading:.4g} 1/s and k2 u_d/a2 <= "
+                      f"{spec.task.noise_gain_lateral:.4g} 1/(m s) (0: no cap)",
         "sampled_data": f"the sampled-data margin needs a decay of at least "
                         f"{-math.log(1 - spec.margins.spectral_radius) / spec.dt:.3g} 1/s at dt = {spec.dt:g} s",
     }
@@ -263,6 +277,17 @@ def _largest_feasible_ud(spec: DesignSpec) -> float | None:
     return lo
 
 
+def _a1_grid(spec: DesignSpec) -> np.ndarray:
+    """:data:`A1_GRID` plus, when both the turn authority and the heading noise-gain cap are set, the smallest
+    ``a1`` they allow together (``k1 <= c a1`` and ``k1 phi_v/(a1 + phi_v) >= w`` need ``a1 >= w phi_v/(c phi_v - w)``)
+    and values above it: the two requirements leave a narrow band of ``a1`` that the log grid can miss."""
+    w, c, pv = spec.task.turn_authority, spec.task.noise_gain_heading, spec.validity_angle
+    if w > 0 and c > 0 and c * pv > w:
+        a_min = w * pv / (c * pv - w)
+        return np.unique(np.concatenate([A1_GRID, a_min * np.array([1.001, 1.15, 1.4, 1.8])]))
+    return A1_GRID
+
+
 def _gainset(params: dict[str, float], spec: DesignSpec, name: str) -> GainSet:
     return GainSet(k1=params["k1"], k2=params["k2"], a1=params["a1"], a2=params["a2"], k=max(params.get("k", 0.0), 0.0),
                    u_d=params.get("u_d", spec.u_d), **spec.avoidance, name=name, robot=spec.robot.name,
@@ -271,6 +296,14 @@ def _gainset(params: dict[str, float], spec: DesignSpec, name: str) -> GainSet:
 
 def _settle_all(g: Any, spec: DesignSpec, horizon: float) -> list[float]:
     return [float(settling_time(g, z0, spec.dt, spec.band, horizon)) for z0 in spec.worst_states]
+
+
+class _GridGapRefuted(Exception):
+    """The rigorous turn-rate sup of a tight design exceeds what its state grid promised."""
+
+
+#: How often the tight design is re-solved with a 4x larger grid-gap margin after the rigorous re-check refutes it.
+GRID_RETRIES = 3
 
 
 def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "settling", *, name: str | None = None,
@@ -315,6 +348,22 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     if objective not in OBJECTIVES:
         raise ValueError(f"tune_gains.objective: expected one of {', '.join(OBJECTIVES)}, got {objective!r}")
     task = load_task("paper-corridor") if task is None else task
+    gap = GRID_GAP
+    for attempt in range(GRID_RETRIES + 1):
+        try:
+            return _tune_once(robot, task, objective, name, recheck, seed, gap, attempt)
+        except _GridGapRefuted as exc:
+            last = exc
+            gap *= 4
+    raise DesignInfeasibleError(
+        f"turn_rate_bound = 'tight': the rigorous sup of |omega| exceeded the state grid's promise {GRID_RETRIES + 1} times "
+        f"(grid-gap margin up to {gap / 4:.3g} rad/s): {last}", ("turn_rate",),
+        ("use turn_rate_bound = 'eq8'", "raise the turn_rate margin"), {})
+
+
+def _tune_once(robot: RobotProfile, task: Task, objective: str, name: str | None, recheck: bool, seed: int,
+               grid_gap: float, attempt: int) -> TuneResult:
+    """One design with the tight bound's grid-gap margin ``grid_gap`` (see :func:`tune_gains`)."""
     t_all = time.perf_counter()
     spec = resolve_spec(robot, task)
     speed_note: dict[str, Any] = {}
@@ -333,8 +382,8 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
 
     # --- cvxpy: the convex slices -------------------------------------------------------------------------
     t0 = time.perf_counter()
-    cs = ConvexSlices(spec)
-    slices = cs.grid(A1_GRID, A2_GRID)
+    cs = ConvexSlices(spec, grid_gap=grid_gap)
+    slices = cs.grid(_a1_grid(spec), A2_GRID)
     timing["cvxpy"] = time.perf_counter() - t0
     ok = [s for s in slices if s.ok]
     if not ok:
@@ -363,7 +412,7 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
     t0 = time.perf_counter()
     # the settling search makes several short solves (an infeasible T is abandoned after 0.3 s of CPU);
     # the other objectives make one solve that may need a few hundred iterations
-    prob = ShootingProblem(spec, objective, warm=warm, **({} if objective == "settling" else {"max_iter": 400, "max_cpu_time": 5.0}))
+    prob = ShootingProblem(spec, objective, warm=warm, grid_gap=grid_gap, **({} if objective == "settling" else {"max_iter": 400, "max_cpu_time": 5.0}))
     runs: list[NLPResult] = []
     best_params: dict[str, float] | None = None
     best_x = None
@@ -420,6 +469,8 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
             chosen = min(passing, key=lambda c: max(_settle_all(c[1], spec, 3 * horizon)))
     if chosen is None:
         bad_all = sorted({b for v in failures.values() for b in v})
+        if task.turn_rate_bound == "tight" and set(bad_all) <= {"turn_rate", "wheel_speed"}:
+            raise _GridGapRefuted(f"candidates {sorted(failures)} fail {bad_all} at grid-gap margin {grid_gap:.3g} rad/s")
         raise DesignInfeasibleError(
             "Neither the CasADi design (Ipopt: " + ", ".join(r.status for r in runs) + ") nor the best convex slice "
             "satisfies every constraint when re-checked.", tuple(bad_all),
@@ -452,7 +503,9 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
         claims = (check_omega_bound(g, lim), check_omega_bound_with_avoidance(g, lim), check_turn_rate_limit(g, lim),
                   check_wheel_speed_bound(g, lim, with_avoidance=True), check_certified_region(g, lim, env, seed),
                   check_linearisation(g, lim))
-        failed = [c for c in claims if not c.holds]
+        # eq. (8) is not what a tight design promises (with avoidance it fails for the paper's gains too):
+        # it stays in the record, the interval-rigorous turn_rate_limit decides instead
+        failed = [c for c in claims if not c.holds and c.id not in _not_required(task)]
         if failed:
             raise DesignInfeasibleError(
                 "The tuned gains fail the rigorous re-check: " + "; ".join(f"{c.id}: {c.detail}" for c in failed),
@@ -480,7 +533,9 @@ def tune_gains(robot: RobotProfile, task: Task | None = None, objective: str = "
             "casadi": {"solves": len(runs), "statuses": [r.status for r in runs], "seconds": round(timing["casadi"], 4),
                        "build_seconds": round(prob.build_seconds, 4), "iterations": [r.iterations for r in runs]},
         },
-        "recheck": {c.id: {"holds": bool(c.holds), "method": c.method,
+        "turn_rate_bound": task.turn_rate_bound,
+        **({"grid_gap_rad_s": grid_gap, "grid_retries": attempt} if task.turn_rate_bound == "tight" else {}),
+        "recheck": {c.id: {"holds": bool(c.holds), "method": c.method, "required": c.id not in _not_required(task),
                            "margin": (float(c.margin) if c.margin is not None and math.isfinite(c.margin) else str(c.margin))}
                     for c in claims},
     }

@@ -314,3 +314,129 @@ def test_maximised_speed_is_the_largest_feasible(tmp_path):
     fast = resolve_spec(load_robot("pioneer-2dx"), task, u_d=1.05 * sp["u_d_largest_feasible"])
     cs = ConvexSlices(fast)
     assert min(turn_budget(fast).values()) <= 0 or not any(cs.solve(a1, a2).ok for a1 in A1_GRID for a2 in A2_GRID)
+
+
+# --- the tight turn-rate bound (turn_rate_bound = "tight") -------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def spec_tight():
+    return resolve_spec(load_robot("pioneer-2dx"), load_task("paper-corridor").replace(turn_rate_bound="tight"))
+
+
+@pytest.fixture(scope="module")
+def tuned_tight():
+    return tune_gains(load_robot("pioneer-2dx"), load_task("paper-corridor").replace(turn_rate_bound="tight"))
+
+
+def _dense_omega_sup(g, n=801):
+    """max |omega| over a dense grid of every state (|phi| <= pi, |x| <= u_d/k): a lower bound of the sup."""
+    xs = np.linspace(-g.u_d / g.k, g.u_d / g.k, n)
+    ps = np.linspace(-math.pi, math.pi, n)
+    X, P = np.meshgrid(xs, ps)
+    return float(np.max(np.abs(law.law(X, P, g, NUMPY)[1])))
+
+
+def test_turn_rate_grid_is_the_law(spec_tight):
+    # the grid's linear form k1 f1 + k2 f2 is -omega of the law (eq. 7 with eq. 9) at k = k_min
+    from corridornav.design.constraints import turn_rate_grid
+
+    grid = turn_rate_grid(spec_tight)
+    rng = np.random.default_rng(3)
+    for k1, k2, a1, a2 in rng.uniform([0.05, 0.05, 0.05, 0.05], [1.0, 1.0, 3.0, 3.0], (5, 4)):
+        g = SimpleNamespace(k1=k1, k2=k2, a1=a1, a2=a2, k=grid.k_min, u_d=spec_tight.u_d)
+        f1, f2 = grid.features(a1, a2)
+        w = law.law(grid.x, grid.phi, g, NUMPY)[1]
+        np.testing.assert_allclose(-(k1 * f1 + k2 * f2), w, atol=1e-12)
+
+
+def test_tight_slice_agrees_with_brute_force(spec_tight):
+    # brute force over (a, b) with every slice limit evaluated in numpy on the FULL state grid (no hull pruning)
+    from corridornav.design.constraints import GRID_GAP, turn_rate_grid
+    from corridornav.design.tune_convex import _g1, sonar_level, turn_budget
+
+    sp = spec_tight
+    cs = ConvexSlices(sp)
+    grid = turn_rate_grid(sp)
+    u, dt, r = sp.u_d, sp.dt, 1 - sp.margins.spectral_radius
+    w = min(turn_budget(sp).values()) - GRID_GAP
+    for a1, a2 in ((1.0772, 0.05), (1.0772, 0.2924), (0.5, 0.121)):
+        res = cs.solve(a1, a2)
+        assert res.ok
+        f1, f2 = grid.features(a1, a2)
+        B = np.linspace(0, 4.0, 401)
+        pv = sp.validity_angle
+        a_bf = -1.0
+        for A in np.linspace(0, 1.5, 301):  # row by row: B x states at a time
+            om = np.max(np.abs(A * a1 * f1[None, :] + np.outer(B * a2, f2)), axis=1)
+            tr, det = 2 - A * dt - B * u**2 * dt**2 / 2, 1 - A * dt + B * u**2 * dt**2 / 2
+            ok = ((om <= w) & (a2 * _g1(a2, sp.x0) * B <= sonar_level(sp)) & (A * a1 * pv / (a1 + pv) >= sp.task.turn_authority)
+                  & (det <= r * r) & (np.abs(tr) <= r + det / r) & (A**2 <= 4 * u**2 * B))
+            if ok.any():
+                a_bf = A
+        assert a_bf > 0
+        # the brute force can only be below the optimum (finite grid in b): by at most its resolution
+        assert a_bf - 1e-9 <= res.k1 / a1 <= a_bf + 0.02
+        # the slice optimum itself meets the turn-rate limit on the full grid
+        assert grid.sup(res.k1, res.k2, a1, a2) <= w + 1e-7
+
+
+def test_tight_constraint_can_fail(spec_tight):
+    # the paper's gains: the tight sup (0.489 + 0.542 rad/s) is inside omega_max but not by the 0.02 rad/s margin
+    p = load_gains("paper")
+    cons = evaluate_constraints(p, spec_tight)
+    c = cons["turn_rate"]
+    assert c.method == "interval-rigorous" and not c.holds and 0 < c.margin < spec_tight.margins.turn_rate
+    assert c.value <= p.k1 + p.k2 * p.u_d + spec_tight.omega_p_max  # tighter than eq. (8)
+    # a 0.38 rad/s turn-rate margin leaves 0.125 rad/s: the a-priori check lets a 0.123 rad/s turn authority through
+    # (k1 > 0.123 fits k1 + u_d k2), but sup |omega| >= the authority > the budget minus the grid gap
+    from corridornav.design.task import Margins
+
+    with pytest.raises(DesignInfeasibleError, match=r"sup \|omega\|") as ei:
+        tune_gains(load_robot("pioneer-2dx"), load_task("paper-corridor").replace(
+            turn_rate_bound="tight", margins=Margins(turn_rate=0.38), turn_authority=0.123))
+    assert "turn_rate" in ei.value.conflicts
+
+
+def test_tight_tuned_passes_rigorous_turn_rate(tuned_tight, spec_tight):
+    r = tuned_tight
+    g = r.gains
+    claims = {c.id: c for c in r.claims}
+    assert claims["turn_rate_limit"].holds and claims["turn_rate_limit"].method == "interval-rigorous"
+    assert claims["wheel_speed_bound"].holds and claims["certified_region"].holds and claims["linearisation"].holds
+    assert all(c.holds for c in r.constraints.values())
+    # eq. (8) is recorded but not required (it fails here: the design uses the room eq. (8) wastes)
+    rec = g.provenance["recheck"]
+    assert rec["omega_bound_with_avoidance"]["required"] is False and rec["turn_rate_limit"]["required"] is True
+    assert g.provenance["turn_rate_bound"] == "tight"
+    # dense sampling: the law never exceeds the budget left after avoidance and margin
+    budget = spec_tight.omega_max - spec_tight.margins.turn_rate - spec_tight.omega_p_max
+    assert _dense_omega_sup(g) <= budget
+    # and the design uses room eq. (8) would not allow
+    assert g.k1 + g.k2 * g.u_d + spec_tight.omega_p_max > spec_tight.omega_max - spec_tight.margins.turn_rate
+
+
+@pytest.mark.slow
+def test_noise_gain_caps():
+    robot = load_robot("pioneer-2dx")
+    task = load_task("paper-corridor-tight")
+    r = tune_gains(robot, task)
+    assert r.gains.k1 / r.gains.a1 <= 0.45 + 1e-9 and r.constraints["noise_gain"].holds
+    assert {c.id: c.holds for c in r.claims}["turn_rate_limit"]
+    assert _dense_omega_sup(r.gains) <= r.spec.omega_max - r.spec.margins.turn_rate - r.spec.omega_p_max
+    # faster than the paper's gains in the sampled loop (their 56.2 s is reproduced by test_paper_settling_reproduced)
+    assert max(r.settling["tuned"]) < max(r.settling["paper"])
+    with pytest.raises(DesignInfeasibleError, match="noise-gain") as ei:
+        tune_gains(robot, task.replace(noise_gain_heading=0.5, noise_gain_lateral=0.15, turn_authority=0.10))
+    assert "noise_gain" in ei.value.conflicts
+
+
+def test_task_turn_rate_bound_validated():
+    from corridornav.analysis._io import ConfigError
+    from corridornav.design.task import task_from_dict
+
+    with pytest.raises(ConfigError, match=r"task.turn_rate_bound: expected \"eq8\" or \"tight\", got 'loose'"):
+        task_from_dict({"turn_rate_bound": "loose"})
+    with pytest.raises(ConfigError, match="Task.noise_gain_heading"):
+        Task(noise_gain_heading=-1.0)
+    t = task_from_dict({"turn_rate_bound": "tight", "noise_gain_heading": 0.5})
+    assert t.turn_rate_bound == "tight" and task_from_dict(t.to_dict()) == t
