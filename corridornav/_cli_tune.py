@@ -50,7 +50,9 @@ def _print_result(res: Any) -> None:
         print("\nrigorous re-check (corridornav.analysis):")
         for c in res.claims:
             m = "-" if c.margin is None else f"{c.margin:+.4g}"
-            print(f"  {c.id:<28} {'holds' if c.holds else 'FAILS':<6} margin {m:>10}  {c.method}")
+            req = res.gains.provenance.get("recheck", {}).get(c.id, {}).get("required", True)
+            note = "" if req else f"  (not required: turn_rate_bound = {sp.task.turn_rate_bound!r}; turn_rate_limit decides)"
+            print(f"  {c.id:<28} {'holds' if c.holds else 'FAILS':<6} margin {m:>10}  {c.method}{note}")
     st = res.settling
     x0, p0 = sp.worst_states[0]
     band = f"|x_tilde| <= {st['band'][0]:.3g} m" + (f", |phi| <= {math.degrees(st['band'][1]):.3g} deg" if st["settle_on"] == "state" else "")

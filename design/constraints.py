@@ -354,7 +354,7 @@ class TurnRateGrid:
         ``a1s x a2s``: for those ``(a1, a2)`` the constraint ``|k1 f1 + k2 f2| <= W`` on them is the constraint on
         the whole grid (``max_i |g_i . v|`` is the support function of that hull); in between it is an
         approximation that the grid-gap margin and the rigorous re-check cover."""
-        from scipy.spatial import ConvexHull
+        from scipy.spatial import ConvexHull, QhullError
 
         n = self.x.size
         keep = np.zeros(n, bool)
@@ -364,7 +364,7 @@ class TurnRateGrid:
                 G = np.column_stack([a1 * f1, a2 * f2])
                 try:
                     v = ConvexHull(np.vstack([G, -G])).vertices
-                except Exception:  # degenerate hull (collinear rows): keep the extreme rows
+                except QhullError:  # degenerate hull (collinear rows): keep the extreme rows
                     v = np.array([np.argmax(np.abs(G[:, 0]) + np.abs(G[:, 1]))])
                 keep[v % n] = True
         keep[np.argmax(self.phi)] = True
