@@ -462,6 +462,11 @@ def _tune_once(robot: RobotProfile, task: Task, objective: str, name: str | None
             failures[src] = bad
         else:
             passing.append((src, g, cons))
+    if (task.turn_rate_bound == "tight" and attempt < GRID_RETRIES and "casadi" in failures
+            and set(failures["casadi"]) <= {"turn_rate", "wheel_speed"}):
+        # the rigorous sup refutes what the grid promised the CasADi design: re-solve with a larger grid gap
+        # rather than fall back to the (slower) convex slice
+        raise _GridGapRefuted(f"the CasADi design fails {failures['casadi']} at grid-gap margin {grid_gap:.3g} rad/s")
     if passing:
         chosen = passing[0]
         if objective == "settling" and len(passing) > 1:

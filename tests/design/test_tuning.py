@@ -440,3 +440,16 @@ def test_task_turn_rate_bound_validated():
         Task(noise_gain_heading=-1.0)
     t = task_from_dict({"turn_rate_bound": "tight", "noise_gain_heading": 0.5})
     assert t.turn_rate_bound == "tight" and task_from_dict(t.to_dict()) == t
+
+
+@pytest.mark.slow
+def test_tight_grid_gap_retry(monkeypatch):
+    # with almost no grid-gap margin the CasADi design, whose turn rate binds, overshoots the required margin by the
+    # gaps between grid states: the rigorous re-check refutes it and the tuner re-solves with a 4x larger gap
+    import corridornav.design.tuning as tuning
+
+    monkeypatch.setattr(tuning, "GRID_GAP", 1e-5)
+    r = tune_gains(load_robot("pioneer-2dx"), load_task("paper-corridor-tight"))
+    prov = r.gains.provenance
+    assert prov["grid_retries"] >= 1 and prov["grid_gap_rad_s"] == pytest.approx(1e-5 * 4 ** prov["grid_retries"])
+    assert r.constraints["turn_rate"].holds and {c.id: c.holds for c in r.claims}["turn_rate_limit"]
