@@ -9,6 +9,7 @@ conservative eq. (8) is and gives the worst state.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from fractions import Fraction
@@ -52,7 +53,7 @@ def _abs_omega_arb(g: Any):
     return f
 
 
-def omega_sup(g: Any, tol: float = 1e-6, max_boxes: int = 6000) -> tuple[float, MaxResult]:
+def _omega_sup(g: Any, tol: float = 1e-6, max_boxes: int = 6000) -> tuple[float, MaxResult]:
     """Rigorous upper bound of ``sup |omega|`` over every state (``x_tilde`` real, ``|phi| <= pi``).
 
     The heading error is an angle, so ``|phi| <= pi`` covers every heading. Because
@@ -80,7 +81,7 @@ def omega_sup(g: Any, tol: float = 1e-6, max_boxes: int = 6000) -> tuple[float, 
     return r.upper, MaxResult(r.upper, r.lower, (math.inf, r.argmax[0]), r.boxes, r.converged)
 
 
-def avoidance_sup(g: Any, tol: float = 1e-9) -> MaxResult:
+def _avoidance_sup(g: Any, tol: float = 1e-9) -> MaxResult:
     """Rigorous ``max |omega_p|`` over ``|psi| <= a/K`` (eq. 11; ``omega_p`` is odd in psi)."""
     A = ARB.get()
     if g.psi_max == 0:
@@ -109,6 +110,33 @@ def wheel_speed_sup(g: Any, track: float, omega_p_max: float = 0.0, tol: float =
 
     r = interval_maximize(f1, [0.0], [math.pi], tol=tol)
     return r.upper, MaxResult(r.upper, r.lower, (math.inf, r.argmax[0]), r.boxes, r.converged)
+
+
+@functools.lru_cache(maxsize=64)
+def _omega_sup_cached(g: Any, tol: float, max_boxes: int) -> tuple[float, MaxResult]:
+    return _omega_sup(g, tol, max_boxes)
+
+
+@functools.lru_cache(maxsize=64)
+def _avoidance_sup_cached(g: Any, tol: float) -> MaxResult:
+    return _avoidance_sup(g, tol)
+
+
+def omega_sup(g: Any, tol: float = 1e-6, max_boxes: int = 6000) -> tuple[float, MaxResult]:
+    """Rigorous ``sup |omega|`` over every state (see :func:`_omega_sup`); memoised per gain set, since
+    ``omega_bound``, ``omega_bound_with_avoidance``, ``turn_rate_limit`` and the tuner all need it."""
+    try:
+        return _omega_sup_cached(g, tol, max_boxes)
+    except TypeError:  # unhashable parameter object (e.g. a namespace): compute directly
+        return _omega_sup(g, tol, max_boxes)
+
+
+def avoidance_sup(g: Any, tol: float = 1e-9) -> MaxResult:
+    """Rigorous ``max |omega_p|`` over ``|psi| <= a/K`` (see :func:`_avoidance_sup`); memoised per gain set."""
+    try:
+        return _avoidance_sup_cached(g, tol)
+    except TypeError:
+        return _avoidance_sup(g, tol)
 
 
 def _factor_lemmas() -> dict[str, bool]:

@@ -17,7 +17,6 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from corridornav.analysis import GainSet, commands
-from corridornav.analysis.law import wall_error  # noqa: F401  (re-exported for controllers)
 
 from .robot import RobotProfile
 
