@@ -63,6 +63,7 @@ from corridornav.sim import (
     simulate_batch,
     simulate_ideal,
 )
+from corridornav.sim.runner import deployed_controller
 
 from .safety import clopper_pearson_upper
 
@@ -97,8 +98,12 @@ _CORNER_TURN = math.radians(45.0)  # a reference bend of at least this much is a
 
 
 def estimated_controller(gains: GainSet, robot: RobotProfile, scenario: Scenario) -> Controller:
-    """The deployable stack (sonar-odometry estimator + obstacle avoidance) in the scenario's mode."""
-    return Controller(gains, robot, mode=scenario.mode, d_wall=scenario.d_wall if scenario.mode != "corridor" else None)
+    """The deployable stack (sonar-odometry estimator + obstacle avoidance) in the scenario's mode and mission.
+
+    The simulator's own default (:func:`corridornav.sim.runner.deployed_controller`), so that a campaign runs
+    exactly what ``corridornav simulate`` runs (mode, wall distance, the mission's ``branch``).
+    """
+    return deployed_controller(gains, robot, scenario)
 
 
 def run_scenarios(gains: GainSet, robot: RobotProfile, names: list[str] | None = None, seed: int = 0,
