@@ -139,6 +139,10 @@ class AvoidanceSettings:
         sees it then (a specular or edge target lost as the robot approaches).
     pass_margin : float, m
         A remembered point is passed once it is this far (default 0.10 m) behind the robot's rear.
+    same_target : float, m
+        Two angular neighbours whose sensitive cones overlap and whose readings agree within this
+        (default 0.15 m: range noise plus the ring's staggered firing at cruise speed, 0.3 m/s x
+        0.32 s) see one target, placed between their axes (see ``Avoidance._echo_points``).
     """
 
     policy: str = "free-space"
@@ -154,6 +158,7 @@ class AvoidanceSettings:
     memory_time: float = 10.0
     memory_range: float = 2.0
     pass_margin: float = 0.10
+    same_target: float = 0.15
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -164,14 +169,14 @@ class AvoidanceSettings:
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
         for name, unit in (("lane_margin", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"), ("memory_time", "s"),
                            ("memory_range", "m"),
-                           ("pass_margin", "m"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1")):
+                           ("pass_margin", "m"), ("same_target", "m"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1")):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
 
 
 def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.ndarray, rear: float, ahead: float,
-              cap: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Clear width beside the obstacle on its left and right, robot frame.
 
     Parameters
@@ -188,6 +193,9 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
         Lateral distance of the farthest boundary on the left and right (the ring's range, or the
         walls where the estimate knows them): an echo-free side ends there, and no boundary is
         taken farther.
+    extent : (ndarray, ndarray), shape (N, M) each, m, optional
+        Lowest and highest ``ey`` each point may have (a sonar echo is known only within its
+        transducer's sensitive cone); the obstacle spans these. Default: ``ey`` for both.
 
     Returns
     -------
@@ -196,8 +204,9 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
         0 where the robot has no obstacle.
     """
     has = obstacle.any(axis=1)
-    y_hi = np.where(obstacle, ey, -np.inf).max(axis=1, initial=-np.inf)
-    y_lo = np.where(obstacle, ey, np.inf).min(axis=1, initial=np.inf)
+    lo, hi = (ey, ey) if extent is None else extent
+    y_hi = np.where(obstacle, hi, -np.inf).max(axis=1, initial=-np.inf)
+    y_lo = np.where(obstacle, lo, np.inf).min(axis=1, initial=np.inf)
     x_far = np.where(obstacle, ex, -np.inf).max(axis=1, initial=-np.inf) + ahead
     inwin = echo & ~obstacle & (ex >= -rear) & (ex <= x_far[:, None])
     left = np.where(inwin & (ey > y_hi[:, None]), ey, np.inf).min(axis=1, initial=np.inf)
@@ -273,6 +282,11 @@ class Avoidance:
         self.flip, self.relatch, self.tie = float(st.flip), float(st.relatch), float(st.tie)
         self._cos = np.cos(ring.poses[:, 2])
         self._sin = np.sin(ring.poses[:, 2])
+        # angular neighbours whose sensitive cones (validity_angle about the axis) overlap
+        beta = ring.poses[:, 2]
+        sep = np.abs(np.angle(np.exp(1j * (beta[:, None] - beta[None, :]))))
+        self._neighbours = [(j, k) for j in range(ring.n) for k in range(j + 1, ring.n)
+                            if 0 < sep[j, k] < 2 * ring.validity_angle]
         radius = np.hypot(ring.poses[:, 0], ring.poses[:, 1])
         self._radius = float(np.mean(radius))
         self.rear = float(np.max(radius)) if rear is None else float(rear)
@@ -287,14 +301,52 @@ class Avoidance:
         self._my = np.zeros((n, m))
         self._mem = np.zeros((n, m), dtype=bool)
         self._age = np.zeros((n, m))
+        self._mlo = np.zeros((n, m))  # lateral extent of a remembered point below / above its my
+        self._mhi = np.zeros((n, m))
 
-    def _echo_points(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Echo points on the transducers' axes (robot frame) and which readings had an echo, (N, n_sonar)."""
+    def _echo_points(self, ranges: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Echo points (robot frame), which readings had an echo, and each point's lateral extent, (N, n_sonar).
+
+        A sonar echo is known only within its transducer's sensitive cone (``validity_angle`` about
+        the axis: a cylinder echoes up to there, :mod:`corridornav.sim.sonar`). Where an angular
+        neighbour whose cone overlaps (:attr:`_neighbours`) reads the same range within
+        ``settings.same_target``, both see one target in the overlap of their cones (Leonard &
+        Durrant-Whyte's regions of constant depth): the point goes on the mean bearing of the
+        transducers that agree, its bearing interval is the intersection of their cones (the span
+        between their axes if that is empty, a wide target). Alone, the point is on the axis and the
+        interval the whole cone. Returns ``ex, ey, echo, ey_lo, ey_hi``.
+        """
         ring = self.ring
         r = np.asarray(ranges, dtype=float)
         echo = np.isfinite(r) & (r < ring.range_max)
         rr = np.where(echo, r, 0.0)
-        return ring.poses[:, 0] + rr * self._cos, ring.poses[:, 1] + rr * self._sin, echo
+        beta = ring.poses[:, 2]
+        v = ring.validity_angle
+        total = np.broadcast_to(beta, r.shape).copy()
+        count = np.ones(r.shape)
+        lo, hi = total - v, total + v
+        amin, amax = total.copy(), total.copy()
+        for j, k in self._neighbours:
+            agree = echo[:, j] & echo[:, k] & (np.abs(rr[:, j] - rr[:, k]) <= self.settings.same_target)
+            for a, b in ((j, k), (k, j)):
+                bk = beta[a] + np.angle(np.exp(1j * (beta[b] - beta[a])))  # unwrapped about a's axis
+                total[:, a] += np.where(agree, bk, 0.0)
+                count[:, a] += agree
+                lo[:, a] = np.where(agree, np.maximum(lo[:, a], bk - v), lo[:, a])
+                hi[:, a] = np.where(agree, np.minimum(hi[:, a], bk + v), hi[:, a])
+                amin[:, a] = np.where(agree, np.minimum(amin[:, a], bk), amin[:, a])
+                amax[:, a] = np.where(agree, np.maximum(amax[:, a], bk), amax[:, a])
+        empty = lo > hi
+        lo, hi = np.where(empty, amin, lo), np.where(empty, amax, hi)
+        b = total / count
+        px, py = ring.poses[:, 0], ring.poses[:, 1]
+        # ey over the bearing interval [lo, hi] (|interval| < pi): its extremes are at the ends or at +-pi/2
+        ys = np.stack([py + rr * np.sin(lo), py + rr * np.sin(hi)])
+        up = (lo < np.pi / 2) & (hi > np.pi / 2)
+        down = (lo < -np.pi / 2) & (hi > -np.pi / 2)
+        ey_lo = np.where(down, py - rr, ys.min(axis=0))
+        ey_hi = np.where(up, py + rr, ys.max(axis=0))
+        return px + rr * np.cos(b), py + rr * np.sin(b), echo, ey_lo, ey_hi
 
     def step(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float, prefer: float | np.ndarray | None = None,
              motion: tuple[np.ndarray, np.ndarray] | None = None, force: np.ndarray | None = None,
@@ -374,7 +426,8 @@ class Avoidance:
         # a latched side whose gap has become too narrow for the robot (a new obstacle) yields to a wider one
         g_cur = np.where(self.side > 0, gl, gr)
         g_oth = np.where(self.side > 0, gr, gl)
-        blocked = (self.side != 0) & (g_cur < 2.0 * self._lane) & (g_oth > g_cur + h) & episode
+        # (only toward a gap the robot fits through: flipping between two narrow gaps reverses psi back and forth)
+        blocked = (self.side != 0) & (g_cur < 2.0 * self._lane) & (g_oth >= 2.0 * self._lane) & (g_oth > g_cur + h) & episode
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
         if force is not None:
             fz = np.broadcast_to(np.asarray(force, dtype=float), (n,))
@@ -391,8 +444,11 @@ class Avoidance:
         mx, my = self._mx[rows], self._my[rows]
         if motion is not None:
             mx, my = _move_points(mx, my, np.asarray(motion[0], float)[rows], np.asarray(motion[1], float)[rows], dt)
-        ex, ey, echo = self._echo_points(r)
+        ex, ey, echo, ey_lo, ey_hi = self._echo_points(r)
         mx, my = np.where(seen, ex, mx), np.where(seen, ey, my)
+        mlo = np.where(seen, ey - ey_lo, self._mlo[rows])
+        mhi = np.where(seen, ey_hi - ey, self._mhi[rows])
+        self._mlo[rows], self._mhi[rows] = mlo, mhi
         age = np.where(seen, 0.0, self._age[rows])
         mem = (self._mem[rows] | seen) & (mx > -(self.rear + st.pass_margin)) & (np.abs(my) <= self._lane)
         mem &= age <= st.memory_time
@@ -410,5 +466,6 @@ class Avoidance:
         surf = np.concatenate([echo, mem], axis=1)
         ob = np.concatenate([obst, near], axis=1)
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
-        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap)
+        extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
+        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
         return f_t, f_r, gl, gr, virt.any(axis=1), near.any(axis=1)
