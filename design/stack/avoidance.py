@@ -143,6 +143,16 @@ class AvoidanceSettings:
         Two angular neighbours whose sensitive cones overlap and whose readings agree within this
         (default 0.15 m: range noise plus the ring's staggered firing at cruise speed, 0.3 m/s x
         0.32 s) see one target, placed between their axes (see ``Avoidance._echo_points``).
+    slow_range, stop_range : float, m
+        ``free-space``: the speed governor, an addition to the paper (docs/controller.md). With
+        ``c`` the clearance from the circle through the footprint's front corners to the nearest
+        obstacle point (seen or remembered) in the robot's own width (``|ey| <= half_width``)
+        ahead, ``u`` is scaled by
+        ``clip((c - stop_range) / (slow_range - stop_range), 0, 1)`` (defaults 0.5 m and 0.05 m):
+        the robot slows where a swerve no longer clears the obstacle and turns on the spot
+        (``omega`` of eq. 7 and ``omega_p`` stay) rather than drive into it. ``None``: off
+        (the paper's ``u cos(psi)`` alone). Slowing only lowers ``u``: the bound ``|omega| <
+        k1 + k2 u_d`` and the Lyapunov argument (``u >= 0``) are untouched.
     """
 
     policy: str = "free-space"
@@ -159,6 +169,8 @@ class AvoidanceSettings:
     memory_range: float = 2.0
     pass_margin: float = 0.10
     same_target: float = 0.15
+    slow_range: float | None = 0.5
+    stop_range: float = 0.05
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -167,7 +179,11 @@ class AvoidanceSettings:
             raise ValueError(f"Avoidance.lane: expected a positive half-width in m, got {self.lane!r}")
         if not (0 < self.sector <= math.pi):
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
-        for name, unit in (("lane_margin", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"), ("memory_time", "s"),
+        if self.slow_range is not None and not (isinstance(self.slow_range, (int, float))
+                                                 and math.isfinite(self.slow_range) and self.slow_range > self.stop_range):
+            raise ValueError(f"AvoidanceSettings.slow_range: expected None or a distance in m above stop_range "
+                             f"({self.stop_range!r}), got {self.slow_range!r}")
+        for name, unit in (("lane_margin", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"), ("memory_time", "s"),
                            ("memory_range", "m"),
                            ("pass_margin", "m"), ("same_target", "m"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1")):
             v = getattr(self, name)
@@ -248,6 +264,9 @@ class Avoidance:
     settings : AvoidanceSettings, optional
     rear : float, m, optional
         Distance from the centre to the robot's rear (the Controller passes its footprint's rear).
+    front, half_width : float, m, optional
+        The footprint's front edge and half-width, for the speed governor (default: the ring's
+        foremost transducer and the lane less ``settings.lane_margin``).
 
     Examples
     --------
@@ -263,7 +282,8 @@ class Avoidance:
     """
 
     def __init__(self, gains: GainSet, ring: SonarRing, lane: float | None = None, sector: float | None = None,
-                 flip: float | None = None, settings: AvoidanceSettings | None = None, rear: float | None = None) -> None:
+                 flip: float | None = None, settings: AvoidanceSettings | None = None, rear: float | None = None,
+                 front: float | None = None, half_width: float | None = None) -> None:
         st = settings if settings is not None else AvoidanceSettings()
         if not isinstance(st, AvoidanceSettings):
             raise TypeError(f"Avoidance.settings: expected an AvoidanceSettings, got {type(st).__name__}")
@@ -290,6 +310,8 @@ class Avoidance:
         radius = np.hypot(ring.poses[:, 0], ring.poses[:, 1])
         self._radius = float(np.mean(radius))
         self.rear = float(np.max(radius)) if rear is None else float(rear)
+        self.front = float(np.max(ring.poses[:, 0])) if front is None else float(front)
+        self.half_width = self._lane - float(st.lane_margin) if half_width is None else float(half_width)
         self.reset(0)
 
     def reset(self, n: int) -> None:
@@ -385,7 +407,7 @@ class Avoidance:
             f_r = -(f * self._sin[None, :]).sum(axis=1)
             self._legacy_side(f_t, f_r, tie)
             extra: dict[str, np.ndarray] = {"remembered": np.zeros(n, dtype=bool), "gap_left": np.zeros(n),
-                                            "gap_right": np.zeros(n)}
+                                            "gap_right": np.zeros(n), "speed": np.ones(n)}
         else:
             f_t, f_r, extra = self._free_space(r, obst, f, tie, dt, motion, force, bounds)
         self.x_a = impedance_step(self.x_a, f_t, g, dt)
@@ -412,10 +434,10 @@ class Avoidance:
         seen = self.selector.mask(self.ring, r) & (r <= st.memory_range)
         # only robots with an obstacle in sight or in memory need the rest (most robots, most periods, have none)
         rows = np.flatnonzero(self._mem.any(axis=1) | seen.any(axis=1) | obst.any(axis=1))
-        f_t, f_r, gl, gr = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        f_t, f_r, gl, gr, speed = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)
         virt_any, near_any = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         if rows.size:
-            f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows] = self._forces_and_gaps(
+            f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], speed[rows] = self._forces_and_gaps(
                 rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds)
         h = st.gap_hysteresis
         # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
@@ -435,7 +457,7 @@ class Avoidance:
         # released once nothing is remembered and the swerve has died down
         done = ~episode & (self.x_a <= st.relatch * g.a / g.K)
         self.side = np.where(done, 0.0, side)
-        return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr}
+        return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr, "speed": speed}
 
     def _forces_and_gaps(self, rows: np.ndarray, r: np.ndarray, obst: np.ndarray, f: np.ndarray, seen: np.ndarray, dt: float,
                          motion: tuple[np.ndarray, np.ndarray] | None, bounds: np.ndarray | None) -> tuple[np.ndarray, ...]:
@@ -468,4 +490,14 @@ class Avoidance:
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
         gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
-        return f_t, f_r, gl, gr, virt.any(axis=1), near.any(axis=1)
+        return f_t, f_r, gl, gr, virt.any(axis=1), near.any(axis=1), self._governor(px, py, ob)
+
+    def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray) -> np.ndarray:
+        """The speed factor of ``settings.slow_range`` from obstacle points ``(px, py)`` (robot frame, m), (N,)."""
+        st = self.settings
+        if st.slow_range is None:
+            return np.ones(px.shape[0])
+        block = ob & (px > 0) & (np.abs(py) <= self.half_width)
+        # from the circle through the front corners: stopped at stop_range, the robot can turn on the spot
+        c = np.where(block, np.hypot(px, py) - math.hypot(self.front, self.half_width), np.inf).min(axis=1, initial=np.inf)
+        return np.clip((c - st.stop_range) / (st.slow_range - st.stop_range), 0.0, 1.0)

@@ -114,7 +114,9 @@ class Controller:
         if av_settings.lane is None:
             av_settings = AvoidanceSettings(**{**av_settings.__dict__, "lane": robot.half_width + av_settings.lane_margin})
         rear = float(-np.min(np.asarray(robot.footprint)[:, 0]))  # centre to the footprint's rear edge, m
-        self.avoid = Avoidance(gains, robot.sonar, settings=av_settings, rear=rear)
+        front = float(np.max(np.asarray(robot.footprint)[:, 0]))  # centre to the footprint's front edge, m
+        self.avoid = Avoidance(gains, robot.sonar, settings=av_settings, rear=rear, front=front,
+                               half_width=float(robot.half_width))
         self.record = bool(record)
         self.history: list[dict[str, Any]] = []
         self.n = 0
@@ -167,8 +169,8 @@ class Controller:
             ``odometry_state`` (N, 2) (eq. 20 from the last estimate), ``d_left``, ``d_right``,
             ``diff`` (N,), ``r1``, ``r2`` (N,) fuzzy covariance factors, ``weight_sonar`` (N,) the
             sonar's share ``tr(I_sonar)/tr(Y)`` of the fused information, ``psi``, ``omega_p``,
-            ``x_a``, ``f_t``, ``f_r``, ``obstacle``, ``remembered``, ``gap_left``, ``gap_right``
-            (N,), ``u_command``, ``omega_command`` (before saturation), ``nees`` (N,) when
+            ``x_a``, ``f_t``, ``f_r``, ``speed`` (the governor's factor on ``u``), ``obstacle``,
+            ``remembered``, ``gap_left``, ``gap_right`` (N,), ``u_command``, ``omega_command`` (before saturation), ``nees`` (N,) when
             ``Observation.true_state`` is given.
 
         Raises
@@ -185,7 +187,7 @@ class Controller:
         x_use = np.asarray(obs.true_state, dtype=float).copy() if self.state_source == "true" else est.x
         u, w = commands(x_use[:, 0], x_use[:, 1], self.gains)
         av = self._avoidance(np.asarray(obs.ranges, dtype=float).reshape(self.n, -1), x_use, est, obs, dt)
-        u_c = u * np.cos(av["psi"])
+        u_c = u * np.cos(av["psi"]) * av["speed"]  # eq. (15)'s u cos(psi), and the governor (docs/controller.md)
         w_c = w + av["omega_p"]
         u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
         info = self._info(est, x_use, av, u_c, w_c, obs)
@@ -198,7 +200,7 @@ class Controller:
         n = self.n
         if not self.use_avoidance:
             z0 = np.zeros(n)
-            return {"psi": z0, "omega_p": z0, "x_a": z0, "f_t": z0, "f_r": z0, "obstacle": np.zeros(n, bool),
+            return {"psi": z0, "omega_p": z0, "x_a": z0, "f_t": z0, "f_r": z0, "speed": np.ones(n), "obstacle": np.zeros(n, bool),
                     "remembered": np.zeros(n, bool), "gap_left": z0, "gap_right": z0}
         from .odometry import body_velocity
 

@@ -419,6 +419,7 @@ class Estimator:
         self._interval = np.where(fresh, np.maximum(interval, 1.0), self._interval)
         self._age = np.where(fresh, 0.0, self._age + dt)
         s, per_side = self._measure(r)
+        s = self._drop_foreign_sides(r, s)
         consistent = self._track_width(s)
         if st.kind == "fuzzy":
             r1, r2 = self.fuzzy(self._fuzzy_product(s), s.diff)
@@ -451,6 +452,48 @@ class Estimator:
                         switched=switched, turn=self._turn.copy(), follow=self._follow.copy(),
                         wall_lost=self._lost >= st.wall_lost, r1=r1, r2=r2,
                         weight_sonar=np.trace(I_s, axis1=1, axis2=2) / np.trace(Y, axis1=1, axis2=2))
+
+    def _drop_foreign_sides(self, r: np.ndarray, s: SonarState) -> SonarState:
+        """Corridor: a side pair whose wall distance the corridor cannot have is not a wall; measure without it.
+
+        Once a robot has had its first full fix, the left wall is expected at ``W/2 - x_tilde`` and the
+        right one at ``W/2 + x_tilde`` (``W`` the tracked width, ``x_tilde`` the last estimate). A valid
+        pair (consistent with a straight surface) that sees something else (a bin, a box face, a door
+        recess) measures that object's heading, not the corridor's: the side's readings are dropped and
+        the state re-measured from the other side. Foreign is: with both pairs valid and the width
+        ``d_left + d_right`` off the tracked one by more than ``width_tolerance``, the side that deviates
+        more from its expected distance, if by more than ``width_tolerance + 3 sigma_x`` (a drifted
+        estimate moves both walls and keeps the width: the gate relocalises it); with one pair valid, a
+        surface nearer than the wall by more than that (an object beside the robot). Without
+        this a lone pair beside an obstacle, accepted once the prior has widened (a long turn with no
+        wall in the beam), rotates the estimate by tens of degrees. Wall modes: unchanged.
+        """
+        if self.mode is not Mode.CORRIDOR or not np.any(self._locked):
+            return s
+        st, g = self.settings, self.geometry
+        x_prev = self.filter.x
+        tol = st.width_tolerance + 3.0 * np.sqrt(np.maximum(self.filter.P[:, 0, 0], 0.0))
+        half = self._width / 2
+        vl, vr = s.side_valid["left"] & self._locked, s.side_valid["right"] & self._locked
+        dev_l = s.d_left - (half - x_prev[:, 0])  # < 0: nearer than the wall
+        dev_r = s.d_right - (half + x_prev[:, 0])
+        # both sides: a drifted estimate moves both walls, the width stays; a foreign surface changes the width,
+        # and it is the side that deviates more
+        both = vl & vr
+        wide = np.abs(s.d_left + s.d_right - self._width) > st.width_tolerance
+        left_worse = np.abs(dev_l) >= np.abs(dev_r)
+        # one side: something nearer than the wall is not the wall (a farther surface may be the wall of a
+        # drifted estimate, which the gate and its relocalisation handle)
+        foreign = {
+            "left": np.where(both, wide & left_worse & (np.abs(dev_l) > tol), vl & (dev_l < -tol)),
+            "right": np.where(both, wide & ~left_worse & (np.abs(dev_r) > tol), vr & (dev_r < -tol)),
+        }
+        if not (np.any(foreign["left"]) or np.any(foreign["right"])):
+            return s
+        mask = np.ones(r.shape, dtype=bool)
+        for side, rows in foreign.items():
+            mask[np.ix_(rows, list(g.index[side]))] = False
+        return sonar_state(r, self.robot.sonar, self.mode.value, self.d_wall, st.max_heading, g, valid_mask=mask)
 
     def _track_width(self, s: SonarState) -> np.ndarray:
         """Corridor: track the width ``d_left + d_right`` (m); returns where ``x_tilde`` may be measured, (N,) bool.

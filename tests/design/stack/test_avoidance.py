@@ -278,3 +278,54 @@ def test_avoidance_settings_bad_input():
         AvoidanceSettings(policy="magic")
     with pytest.raises(ValueError, match=r"AvoidanceSettings.gap_hysteresis: expected a non-negative number in m, got -0.1"):
         AvoidanceSettings(gap_hysteresis=-0.1)
+    with pytest.raises(ValueError, match=r"AvoidanceSettings.slow_range: expected None or a distance in m above "
+                                         r"stop_range \(0.05\), got 0.01"):
+        AvoidanceSettings(slow_range=0.01)
+
+
+def test_neighbours_reading_one_range_see_one_target_between_them(paper, pioneer):
+    """The +-10 deg transducers read the same range: the echo goes on the bisector, its extent is their overlap."""
+    ring = pioneer.sonar
+    av = Avoidance(paper, ring, lane=0.35)
+    r = np.full((1, ring.n), ring.range_max)
+    front = [i for i in range(ring.n) if abs(ring.poses[i, 2]) < np.radians(11)]
+    assert len(front) == 2
+    r[0, front] = 1.2
+    ex, ey, echo, lo, hi = av._echo_points(r)
+    for i in front:
+        assert ey[0, i] == pytest.approx(ring.poses[i, 1], abs=1e-12)  # bearing 0: on the line of its own offset
+        assert hi[0, i] - lo[0, i] < 2 * 1.2 * np.sin(ring.validity_angle) - 1e-3  # narrower than one cone
+    # alone (the neighbour reads nothing), on its axis with its whole cone
+    r[0, front[1]] = ring.range_max
+    ex, ey, echo, lo, hi = av._echo_points(r)
+    i = front[0]
+    assert ey[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(ring.poses[i, 2]), abs=1e-12)
+    b = ring.poses[i, 2]
+    assert lo[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(b - ring.validity_angle), abs=1e-12)
+    assert hi[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(b + ring.validity_angle), abs=1e-12)
+    # different ranges: two targets, each on its own axis
+    r[0, front] = [1.2, 1.6]
+    ex, ey, *_ = av._echo_points(r)
+    assert ey[0, front[1]] == pytest.approx(ring.poses[front[1], 1] + 1.6 * np.sin(ring.poses[front[1], 2]), abs=1e-12)
+
+
+def test_speed_governor_slows_to_a_stop_before_an_obstacle_ahead(paper, pioneer):
+    """Full speed with the lane clear, slower as an obstacle ahead nears, zero at stop_range; off with slow_range=None."""
+    ring = pioneer.sonar
+    front = [i for i in range(ring.n) if abs(ring.poses[i, 2]) < np.radians(11)]
+    speeds = {}
+    for d in (3.0, 0.9, 0.6, 0.45, 0.17):
+        av = Avoidance(paper, ring, lane=0.35, front=0.21, half_width=0.2125)
+        av.reset(1)
+        r = np.full((1, ring.n), ring.range_max)
+        r[0, front] = d
+        speeds[d] = float(av.step(r, np.zeros(1), 0.1)["speed"][0])
+    assert speeds[3.0] == 1.0 and speeds[0.9] == 1.0
+    assert 1.0 > speeds[0.6] > speeds[0.45] > 0.0
+    assert speeds[0.17] == 0.0  # echo 0.17 m from a transducer 0.17 m ahead of the centre: within stop_range of the
+    # circle through the front corners (0.30 m)
+    off = Avoidance(paper, ring, lane=0.35, settings=AvoidanceSettings(slow_range=None))
+    off.reset(1)
+    r = np.full((1, ring.n), ring.range_max)
+    r[0, front] = 0.3
+    assert float(off.step(r, np.zeros(1), 0.1)["speed"][0]) == 1.0

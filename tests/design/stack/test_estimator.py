@@ -75,7 +75,7 @@ def test_x_tilde_relocalises_after_persistent_rejections(pioneer, limit, relocal
 
 
 def test_box_beside_the_robot_does_not_move_x_tilde(pioneer):
-    """The corridor seen 0.6 m narrower (a box beside the robot): x_tilde is not measured, the heading still is."""
+    """The corridor seen 0.6 m narrower (a box beside the robot): that pair is dropped, the heading comes from the other."""
     est = Estimator(pioneer)
     est.reset(1)
     for k in range(20):
@@ -83,8 +83,27 @@ def test_box_beside_the_robot_does_not_move_x_tilde(pioneer):
     r = _corridor(pioneer, 0.0, width=2.4)
     r[0, list(SIDE["left"])] -= 0.6
     e = est.step(_obs(r, 20))
-    assert e.sonar.valid[0].tolist() == [True, True] and e.used[0].tolist() == [False, True]
+    assert not e.sonar.side_valid["left"][0] and e.sonar.side_valid["right"][0]
+    assert e.sonar.valid[0].tolist() == [False, True] and e.used[0].tolist() == [False, True]
     assert est.x[0, 0] == pytest.approx(0.0, abs=0.005)
+
+
+def test_lone_pair_nearer_than_the_wall_is_not_the_wall(pioneer):
+    """One pair valid and 0.5 m nearer than the wall the estimate expects (a bin beside a swerving robot): not used."""
+    est = Estimator(pioneer)
+    est.reset(1)
+    for k in range(20):
+        est.step(_obs(_corridor(pioneer, 0.0, width=2.4), k))
+    r = _corridor(pioneer, 0.0, width=2.4, right=False)
+    r[0, list(SIDE["left"])] -= 0.5
+    r[0, SIDE["left"][0]] += 0.02  # the bin's face is not parallel: a heading of ~ -6 deg
+    e = est.step(_obs(r, 20))
+    assert not e.used[0].any()
+    assert est.x[0, 1] == pytest.approx(0.0, abs=0.005)
+    # the same pair at the wall's distance is used
+    r = _corridor(pioneer, 0.0, width=2.4, right=False)
+    e = est.step(_obs(r, 21))
+    assert e.used[0, 1]
 
 
 @pytest.mark.parametrize("left,right,branch,turn", [(False, True, "right", 1.0), (True, False, "left", -1.0),
