@@ -179,16 +179,17 @@ class AvoidanceSettings:
             raise ValueError(f"Avoidance.lane: expected a positive half-width in m, got {self.lane!r}")
         if not (0 < self.sector <= math.pi):
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
+        units = (("lane_margin", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"),
+                 ("memory_time", "s"), ("memory_range", "m"), ("pass_margin", "m"), ("same_target", "m"), ("flip", "1"),
+                 ("relatch", "1"), ("tie", "1"), ("decide", "1"))
+        for name, unit in units:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
         if self.slow_range is not None and not (isinstance(self.slow_range, (int, float))
                                                  and math.isfinite(self.slow_range) and self.slow_range > self.stop_range):
             raise ValueError(f"AvoidanceSettings.slow_range: expected None or a distance in m above stop_range "
                              f"({self.stop_range!r}), got {self.slow_range!r}")
-        for name, unit in (("lane_margin", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"), ("memory_time", "s"),
-                           ("memory_range", "m"),
-                           ("pass_margin", "m"), ("same_target", "m"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1")):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
 
 
 def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.ndarray, rear: float, ahead: float,
