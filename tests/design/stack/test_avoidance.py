@@ -291,13 +291,13 @@ def test_neighbours_reading_one_range_see_one_target_between_them(paper, pioneer
     front = [i for i in range(ring.n) if abs(ring.poses[i, 2]) < np.radians(11)]
     assert len(front) == 2
     r[0, front] = 1.2
-    ex, ey, echo, lo, hi = av._echo_points(r)
+    _, ey, _, lo, hi = av._echo_points(r)
     for i in front:
         assert ey[0, i] == pytest.approx(ring.poses[i, 1], abs=1e-12)  # bearing 0: on the line of its own offset
         assert hi[0, i] - lo[0, i] < 2 * 1.2 * np.sin(ring.validity_angle) - 1e-3  # narrower than one cone
     # alone (the neighbour reads nothing), on its axis with its whole cone
     r[0, front[1]] = ring.range_max
-    ex, ey, echo, lo, hi = av._echo_points(r)
+    _, ey, _, lo, hi = av._echo_points(r)
     i = front[0]
     assert ey[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(ring.poses[i, 2]), abs=1e-12)
     b = ring.poses[i, 2]
