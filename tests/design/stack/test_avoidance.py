@@ -305,7 +305,7 @@ def test_neighbours_reading_one_range_see_one_target_between_them(paper, pioneer
     assert hi[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(b + ring.validity_angle), abs=1e-12)
     # different ranges: two targets, each on its own axis
     r[0, front] = [1.2, 1.6]
-    ex, ey, *_ = av._echo_points(r)
+    _, ey, *_ = av._echo_points(r)
     assert ey[0, front[1]] == pytest.approx(ring.poses[front[1], 1] + 1.6 * np.sin(ring.poses[front[1], 2]), abs=1e-12)
 
 
