@@ -146,8 +146,8 @@ class AvoidanceSettings:
     slow_range, stop_range : float, m
         ``free-space``: the speed governor, an addition to the paper (docs/controller.md). With
         ``c`` the clearance from the circle through the footprint's front corners to the nearest
-        obstacle point (seen or remembered) in the robot's own width (``|ey| <= half_width``)
-        ahead, ``u`` is scaled by
+        obstacle point (seen or remembered) ahead whose lateral extent (the sensitive cone's, see
+        ``Avoidance._echo_points``) meets the robot's own width, ``u`` is scaled by
         ``clip((c - stop_range) / (slow_range - stop_range), 0, 1)`` (defaults 0.5 m and 0.05 m):
         the robot slows where a swerve no longer clears the obstacle and turns on the spot
         (``omega`` of eq. 7 and ``omega_p`` stay) rather than drive into it. ``None``: off
@@ -359,6 +359,16 @@ class Avoidance:
                 hi[:, a] = np.where(agree, np.minimum(hi[:, a], bk + v), hi[:, a])
                 amin[:, a] = np.where(agree, np.minimum(amin[:, a], bk), amin[:, a])
                 amax[:, a] = np.where(agree, np.maximum(amax[:, a], bk), amax[:, a])
+        # a neighbour that reads nothing as near sees no target where its cone overlaps (a cylinder, the target
+        # that echoes off the axis, echoes in every cone that holds its centre's direction): not there
+        for j, k in self._neighbours:
+            for a, b in ((j, k), (k, j)):
+                clear = echo[:, a] & ~(echo[:, b] & (rr[:, b] <= rr[:, a] + self.settings.same_target))
+                bk = beta[a] + np.angle(np.exp(1j * (beta[b] - beta[a])))
+                if bk > beta[a]:
+                    hi[:, a] = np.where(clear, np.minimum(hi[:, a], np.maximum(bk - v, beta[a])), hi[:, a])
+                else:
+                    lo[:, a] = np.where(clear, np.maximum(lo[:, a], np.minimum(bk + v, beta[a])), lo[:, a])
         empty = lo > hi
         lo, hi = np.where(empty, amin, lo), np.where(empty, amax, hi)
         b = total / count
@@ -436,21 +446,23 @@ class Avoidance:
         # only robots with an obstacle in sight or in memory need the rest (most robots, most periods, have none)
         rows = np.flatnonzero(self._mem.any(axis=1) | seen.any(axis=1) | obst.any(axis=1))
         f_t, f_r, gl, gr, speed = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)
-        virt_any, near_any = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        virt_any, near_any, front_any = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         if rows.size:
-            f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], speed[rows] = self._forces_and_gaps(
+            (f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], front_any[rows],
+             speed[rows]) = self._forces_and_gaps(
                 rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds)
         h = st.gap_hysteresis
         # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
         even = np.where(np.abs(f_r) > self.tie * f_t, np.sign(f_r), tie)
         by_gap = np.where(gl > gr + h, 1.0, np.where(gr > gl + h, -1.0, even))
         episode = near_any | (f_t > 0)
-        deciding = episode & ((self.side == 0) | (self.x_a <= st.decide * g.a / g.K))
+        # the side is (re)decided only about an obstacle ahead of the front edge (one beside the body is being passed)
+        deciding = episode & front_any & ((self.side == 0) | (self.x_a <= st.decide * g.a / g.K))
         # a latched side whose gap has become too narrow for the robot (a new obstacle) yields to a wider one
         g_cur = np.where(self.side > 0, gl, gr)
         g_oth = np.where(self.side > 0, gr, gl)
         # (only toward a gap the robot fits through: flipping between two narrow gaps reverses psi back and forth)
-        blocked = (self.side != 0) & (g_cur < 2.0 * self._lane) & (g_oth >= 2.0 * self._lane) & (g_oth > g_cur + h) & episode
+        blocked = (self.side != 0) & (g_cur < 2.0 * self._lane) & (g_oth >= 2.0 * self._lane) & (g_oth > g_cur + h) & episode & front_any
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
         if force is not None:
             fz = np.broadcast_to(np.asarray(force, dtype=float), (n,))
@@ -476,29 +488,39 @@ class Avoidance:
         mem = (self._mem[rows] | seen) & (mx > -(self.rear + st.pass_margin)) & (np.abs(my) <= self._lane)
         mem &= age <= st.memory_time
         self._mx[rows], self._my[rows], self._age[rows], self._mem[rows] = mx, my, age, mem
-        virt = mem & ~obst  # remembered points no transducer sees now act as echoes
+        # points beside the body (behind the footprint's front edge) are being passed: turning away from them would
+        # swing the rear into them, so they neither push nor count as the obstacle of the gaps; kept until passed
+        ahead = mx > self.front
+        virt = mem & ~obst  # remembered points no transducer sees now ...
+        push = virt & ahead  # ... act as echoes while ahead
         d_v = np.maximum(np.hypot(mx, my) - self._radius, 0.0)
         b_v = np.arctan2(my, mx)
-        f_v = np.where(virt, force_magnitude(np.where(virt, d_v, np.inf), g), 0.0)
+        f_v = np.where(push, force_magnitude(np.where(push, d_v, np.inf), g), 0.0)
         f_t = np.maximum(np.max(f * self._cos[None, :], axis=1, initial=0.0), np.max(f_v * np.cos(b_v), axis=1, initial=0.0))
         f_t = np.clip(f_t, 0.0, g.a)
         f_r = -(f * self._sin[None, :]).sum(axis=1) - (f_v * np.sin(b_v)).sum(axis=1)
-        near = mem & (d_v <= g.d_max)  # remembered points within reach of the force
+        near = mem & (d_v <= g.d_max)  # remembered points within reach of the force: the episode (its side) goes on
         px = np.concatenate([ex, mx], axis=1)
         py = np.concatenate([ey, my], axis=1)
         surf = np.concatenate([echo, mem], axis=1)
-        ob = np.concatenate([obst, near], axis=1)
+        ob = np.concatenate([obst & (ex > self.front), near & ahead], axis=1)
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
         gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
-        return f_t, f_r, gl, gr, virt.any(axis=1), near.any(axis=1), self._governor(px, py, ob)
+        return (f_t, f_r, gl, gr, virt.any(axis=1), near.any(axis=1), ob.any(axis=1),
+                self._governor(px, py, ob, extent))
 
-    def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray) -> np.ndarray:
-        """The speed factor of ``settings.slow_range`` from obstacle points ``(px, py)`` (robot frame, m), (N,)."""
+    def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray, extent: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The speed factor of ``settings.slow_range`` from obstacle points ``(px, py)`` (robot frame, m), (N,).
+
+        A point blocks when the lateral interval it may occupy (``extent``, see :func:`free_gaps`) meets
+        the robot's width ``[-half_width, half_width]``.
+        """
         st = self.settings
         if st.slow_range is None:
             return np.ones(px.shape[0])
-        block = ob & (px > 0) & (np.abs(py) <= self.half_width)
+        lo, hi = extent
+        block = ob & (px > 0) & (hi >= -self.half_width) & (lo <= self.half_width)
         # from the circle through the front corners: stopped at stop_range, the robot can turn on the spot
         c = np.where(block, np.hypot(px, py) - math.hypot(self.front, self.half_width), np.inf).min(axis=1, initial=np.inf)
         return np.clip((c - st.stop_range) / (st.slow_range - st.stop_range), 0.0, 1.0)

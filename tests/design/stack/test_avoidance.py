@@ -295,14 +295,20 @@ def test_neighbours_reading_one_range_see_one_target_between_them(paper, pioneer
     for i in front:
         assert ey[0, i] == pytest.approx(ring.poses[i, 1], abs=1e-12)  # bearing 0: on the line of its own offset
         assert hi[0, i] - lo[0, i] < 2 * 1.2 * np.sin(ring.validity_angle) - 1e-3  # narrower than one cone
-    # alone (the neighbour reads nothing), on its axis with its whole cone
+    # alone (its neighbours read nothing), on its axis, and the target is not where a neighbour's cone would
+    # have seen it: between the -10 deg cone's edge (-10 + 17 deg) and the +30 deg cone's (30 - 17 deg)
     r[0, front[1]] = ring.range_max
     _, ey, _, lo, hi = av._echo_points(r)
     i = front[0]
     assert ey[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(ring.poses[i, 2]), abs=1e-12)
-    b = ring.poses[i, 2]
-    assert lo[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(b - ring.validity_angle), abs=1e-12)
-    assert hi[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(b + ring.validity_angle), abs=1e-12)
+    v = ring.validity_angle
+    up = int(np.argmin(np.abs(ring.poses[:, 2] - np.radians(30))))
+    assert lo[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(ring.poses[front[1], 2] + v), abs=1e-12)
+    assert hi[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(ring.poses[up, 2] - v), abs=1e-12)
+    # the +30 deg neighbour sees the same range too: one target between +10 and +30 deg
+    r[0, up] = 1.25
+    _, ey, _, lo, hi = av._echo_points(r)
+    assert ey[0, i] == pytest.approx(ring.poses[i, 1] + 1.2 * np.sin(np.radians(20)), abs=1e-9)
     # different ranges: two targets, each on its own axis
     r[0, front] = [1.2, 1.6]
     _, ey, *_ = av._echo_points(r)
