@@ -462,7 +462,8 @@ class Avoidance:
         g_cur = np.where(self.side > 0, gl, gr)
         g_oth = np.where(self.side > 0, gr, gl)
         # (only toward a gap the robot fits through: flipping between two narrow gaps reverses psi back and forth)
-        blocked = (self.side != 0) & (g_cur < 2.0 * self._lane) & (g_oth >= 2.0 * self._lane) & (g_oth > g_cur + h) & episode & front_any
+        fits = 2.0 * self._lane
+        blocked = (self.side != 0) & (g_cur < fits) & (g_oth >= fits) & (g_oth > g_cur + h) & episode & front_any
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
         if force is not None:
             fz = np.broadcast_to(np.asarray(force, dtype=float), (n,))
