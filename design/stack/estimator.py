@@ -129,6 +129,10 @@ class EstimatorSettings:
         See ``side_switch`` (default 1.0 s); also, while the followed wall is lost, a wall ahead is
         not a concave corner (there is no followed wall to meet it) and the avoidance turns toward
         the old wall's side, round its end.
+    one_sided_x : bool
+        Corridor mode: where one side is open (a door, a branch) ``x_tilde`` is measured from the other
+        wall and the tracked width (default True; see ``Estimator._one_sided_x``). False: only two-sided
+        fixes measure it (the paper's eq. 18).
     """
 
     kind: str = "fuzzy"
@@ -154,6 +158,7 @@ class EstimatorSettings:
     branch: str = "right"
     side_switch: bool = True
     wall_lost: float = 1.0
+    one_sided_x: bool = True
 
     def __post_init__(self) -> None:
         w = "EstimatorSettings"
@@ -430,6 +435,7 @@ class Estimator:
         valid = self._valid(s, fresh)
         valid[:, 0] &= consistent  # a box beside the robot, a door recess: the pairs' x_tilde is not the corridor's
         R = self._sonar_covariance(s, per_side, r, u_m, x_odo, P_pred, r1)
+        s, R, valid = self._one_sided_x(s, R, valid, self._reading_variance(r, u_m, x_odo, P_pred) * r1[:, None])
         used, rejected, reloc = self._gate(s.z, R, x_odo, P_pred, valid, consistent)
         i_s, I_s = observation_information(s.z, R, mask=used)
         if st.kind in ("fuzzy", "fixed"):
@@ -495,6 +501,42 @@ class Estimator:
             mask[np.ix_(rows, list(g.index[side]))] = False
         return sonar_state(r, self.robot.sonar, self.mode.value, self.d_wall, st.max_heading, g, valid_mask=mask)
 
+    def _one_sided_x(self, s: SonarState, R: np.ndarray, valid: np.ndarray,
+                     sig2: np.ndarray) -> tuple[SonarState, np.ndarray, np.ndarray]:
+        """Corridor: ``x_tilde`` from one wall and the tracked width where the other side is open (a door, a branch).
+
+        ``x_tilde = W/2 - D_left`` or ``D_right - W/2`` (eq. 18 with the unseen wall where the width puts it),
+        once the robot has had a full fix (``W`` tracked). Its variance is that of the side's distance (the
+        mean of the pair's readings, ``(sigma_f^2 + sigma_r^2)/4``, ``sig2`` the readings' variances with
+        R1 applied) plus ``(width_tolerance/2)^2 / 4`` for the width (a narrowing within the tolerance biases
+        it by up to half that); uncorrelated with the heading (equal variances cancel). Without it
+        ``x_tilde`` was dead-reckoned past every opening: a robot whose estimate was 0.1 m off after a
+        narrowing swerved round a bin beside a branch and drove along the far wall, too close for its pair
+        (below ``range_min``), on an estimate 0.25 m off (``paper-corridor``).
+        """
+        if self.mode is not Mode.CORRIDOR or not self.settings.one_sided_x:
+            return s, R, valid
+        vl, vr = s.side_valid["left"], s.side_valid["right"]
+        one = (vl ^ vr) & self._locked & valid[:, 1] & ~valid[:, 0]
+        if not np.any(one):
+            return s, R, valid
+        half = self._width / 2
+        x1 = np.where(vl, half - s.d_left, s.d_right - half)
+        g = self.geometry
+        var_l = sig2[:, list(g.index["left"])].sum(axis=1) / 4.0
+        var_r = sig2[:, list(g.index["right"])].sum(axis=1) / 4.0
+        var = np.where(vl, var_l, var_r) + (self.settings.width_tolerance / 2) ** 2 / 4.0
+        s = SonarState(d_left=s.d_left, d_right=s.d_right, diff=s.diff, phi=s.phi,
+                       x_tilde=np.where(one, x1, s.x_tilde), valid=s.valid | np.stack([one, np.zeros_like(one)], axis=1),
+                       side_valid=s.side_valid, gain=s.gain)
+        R = R.copy()
+        R[:, 0, 0] = np.where(one, var, R[:, 0, 0])
+        R[:, 0, 1] = np.where(one, 0.0, R[:, 0, 1])
+        R[:, 1, 0] = np.where(one, 0.0, R[:, 1, 0])
+        valid = valid.copy()
+        valid[:, 0] |= one
+        return s, R, valid
+
     def _track_width(self, s: SonarState) -> np.ndarray:
         """Corridor: track the width ``d_left + d_right`` (m); returns where ``x_tilde`` may be measured, (N,) bool.
 
@@ -548,10 +590,7 @@ class Estimator:
                           x_odo: np.ndarray, P_pred: np.ndarray,
                           r1: np.ndarray) -> np.ndarray:
         """Covariance of the sonar states (range noise, held readings' age), scaled by R1; shape (N, 2, 2)."""
-        ring = self.robot.sonar
-        age = np.where(np.isfinite(self._age), self._age, 0.0)
-        sig2 = (np.maximum(ring.noise_rel * np.where(np.isfinite(r), r, 0.0), self.settings.sonar_floor)) ** 2 * self._interval
-        sig2 = sig2 + (u_m[:, None] * age) ** 2 * (np.sin(x_odo[:, 1]) ** 2 + P_pred[:, 1, 1])[:, None]
+        sig2 = self._reading_variance(r, u_m, x_odo, P_pred)
         if len(per_side) == 2:
             RL = sonar_covariance(per_side["left"], np.sqrt(sig2), "wall-left", self._geoms["left"])
             RR = sonar_covariance(per_side["right"], np.sqrt(sig2), "wall-right", self._geoms["right"])
@@ -561,6 +600,13 @@ class Estimator:
         R[:, 0, 0] += 1e-12
         R[:, 1, 1] += 1e-12
         return R
+
+    def _reading_variance(self, r: np.ndarray, u_m: np.ndarray, x_odo: np.ndarray, P_pred: np.ndarray) -> np.ndarray:
+        """Variance of each held reading (range noise times its reuse count, plus its age's motion), (N, n_sonar), m^2."""
+        ring = self.robot.sonar
+        age = np.where(np.isfinite(self._age), self._age, 0.0)
+        sig2 = (np.maximum(ring.noise_rel * np.where(np.isfinite(r), r, 0.0), self.settings.sonar_floor)) ** 2 * self._interval
+        return sig2 + (u_m[:, None] * age) ** 2 * (np.sin(x_odo[:, 1]) ** 2 + P_pred[:, 1, 1])[:, None]
 
     def _gate(self, z: np.ndarray, R: np.ndarray, x_odo: np.ndarray, P_pred: np.ndarray,
               valid: np.ndarray, consistent: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -84,8 +84,29 @@ def test_box_beside_the_robot_does_not_move_x_tilde(pioneer):
     r[0, list(SIDE["left"])] -= 0.6
     e = est.step(_obs(r, 20))
     assert not e.sonar.side_valid["left"][0] and e.sonar.side_valid["right"][0]
-    assert e.sonar.valid[0].tolist() == [False, True] and e.used[0].tolist() == [False, True]
+    # x_tilde from the right wall and the tracked width alone (the box's side would have put it at +0.3 m)
+    assert e.sonar.valid[0].tolist() == [True, True] and e.used[0].tolist() == [True, True]
+    assert e.sonar.x_tilde[0] == pytest.approx(0.0, abs=1e-6)
     assert est.x[0, 0] == pytest.approx(0.0, abs=0.005)
+
+
+def test_x_tilde_from_one_wall_past_an_opening(pioneer):
+    """The left wall opens (a branch) while the estimate is 0.1 m off: the right wall and the width pull it back."""
+    finals = {}
+    for one_sided in (True, False):
+        est = Estimator(pioneer, settings=EstimatorSettings(one_sided_x=one_sided))
+        est.reset(1)
+        for k in range(20):
+            est.step(_obs(_corridor(pioneer, 0.0, width=1.4), k))
+        est.filter.y = est.filter.y + est.filter.Y @ np.array([0.1, 0.0])  # a 0.1 m bias, as after a narrowing
+        assert est.x[0, 0] == pytest.approx(0.1, abs=1e-3)
+        for k in range(20, 60):
+            e = est.step(_obs(_corridor(pioneer, 0.0, width=1.4, left=False), k))
+        assert not e.sonar.side_valid["left"][0]
+        assert e.sonar.valid[0, 0] == one_sided and e.used[0, 0] == one_sided
+        finals[one_sided] = est.x[0, 0]
+    assert finals[False] == pytest.approx(0.1, abs=1e-3)  # dead reckoning keeps the bias
+    assert finals[True] < 0.09  # the one-sided fixes move it toward the truth (a confident prior: slowly)
 
 
 def test_lone_pair_nearer_than_the_wall_is_not_the_wall(pioneer):
