@@ -325,6 +325,7 @@ class Estimator:
         self._wide = np.zeros(n, dtype=int)
         self._follow = np.full(n, {"left": 1.0, "right": -1.0, None: 0.0}[self.mode.side])
         self._lost = np.zeros(n)
+        self._end_seen = np.zeros(n, dtype=bool)
         self._open = {"left": np.zeros(n, dtype=int), "right": np.zeros(n, dtype=int)}
 
     @property
@@ -449,6 +450,7 @@ class Estimator:
         if self.mode is not Mode.CORRIDOR:
             followed = np.where(self._follow > 0, s.side_valid["left"], s.side_valid["right"])
             self._lost = np.where(followed | (self._turn != 0), 0.0, self._lost + dt)
+            self._track_wall_end(r, followed)
         if self.corner_switch and st.kind != "sonar":
             switched = self._switch_corner(r, s) if self.mode is not Mode.CORRIDOR else self._switch_junction(r, s)
         if len(self._geoms) == 2 and st.kind != "sonar":
@@ -686,7 +688,7 @@ class Estimator:
         # the end of the followed wall and a wall ahead: turn round the end, toward the old side, and
         # follow the wall ahead on the other side (the paper's second experiment)
         convex = ahead & (d_front <= self._wall_distance + st.corner_distance) & (np.abs(x_f[:, 1]) < math.pi / 4)
-        convex &= (self._lost > self.robot.sonar.fire_period) & (len(self._geoms) == 2) & ~front
+        convex &= (self._lost > self.robot.sonar.fire_period) & (len(self._geoms) == 2) & ~front & self._end_seen
         if np.any(convex):
             turn = np.where(convex, self._follow, turn)
             self._follow = np.where(convex, -self._follow, self._follow)
@@ -704,6 +706,28 @@ class Estimator:
             self._await_new_wall |= front
             self._turn = np.where(front, turn, self._turn)  # the avoidance turns this way until the new wall is seen
         return switched
+
+    def _track_wall_end(self, r: np.ndarray, followed: np.ndarray) -> None:
+        """Wall modes: whether the followed wall was seen to *end* (its pair's front transducer lost it first).
+
+        A wall's end passes the followed side's transducers front to rear: for ``d / u`` seconds
+        (0.75 s on a Pioneer at 0.3 m/s, two or more firings) the rearmost still reads a surface within
+        ``2 d_wall`` while the foremost reads nothing that near. A blinded pair (a fault, a dropout burst)
+        loses the wall in both at once, which is no end: the convex-corner switch needs this flag (a
+        sonar fault that ended at a concave corner made a robot turn round a wall end that was not there
+        and drive away, ``paper-wall-following``). Cleared once the followed wall is seen again.
+        """
+        ring = self.robot.sonar
+        near = np.isfinite(r) & (r > ring.range_min) & (r < min(2.0 * self._wall_distance, ring.range_max))
+        end = np.zeros(self.n, dtype=bool)
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            g = self._geoms.get(side)
+            if g is None or side not in g.index:
+                continue
+            idx = g.index[side]
+            on = self._follow == sign
+            end |= on & ~near[:, idx[0]] & near[:, idx[-1]]
+        self._end_seen = np.where(followed, False, self._end_seen | end)
 
     def _switch_side(self, per_side: dict[str, SonarState]) -> np.ndarray:
         """Wall modes: the followed wall lost for ``wall_lost`` s and a wall on the other side: follow that one.
