@@ -47,10 +47,12 @@ def test_batch_save_load_round_trip(tmp_path, pioneer, paper):
 def test_metrics_and_events_are_frozen_typed_records(pioneer, paper):
     import dataclasses
 
+    from corridornav.design.stack.interface import TrueStateController
     from corridornav.sim import simulate
     from corridornav.sim.result import Event, RunMetrics
 
-    r = simulate("paper-corridor", pioneer, paper, seed=0)  # collides (tests/sim/test_runner.py)
+    # the law on the true state without avoidance drives into the box on the path of paper-corridor
+    r = simulate("paper-corridor", pioneer, paper, seed=0, controller=TrueStateController)
     assert isinstance(r.metrics, RunMetrics) and all(isinstance(e, Event) for e in r.events)
     hit = next(e for e in r.events if e.kind == "collision")
     assert hit.surface and len(hit.pose) == 3 and r.metrics.collision
