@@ -8,23 +8,23 @@ today's design); without it the design is tuned here with :func:`corridornav.des
 shared batches. Printed per map and in total: success (goal reached), collisions among robots without
 an injected fault, collisions with a fault, faults that overlapped a hazard pass, median minimum
 clearance (footprint), and the one-sided 95 % Clopper-Pearson bound of the ``deployed_safety`` claim;
-then the same campaign with the legacy sonar model and the legacy avoidance, when the installed
-simulator and stack offer them ("not available" otherwise); then wall and CPU time and robot-steps/s.
+then the same campaign with the legacy sonar model (``SonarOptions(model="legacy")``), with the legacy
+avoidance selection (``AvoidanceSettings(policy="legacy")``), and with both; wall and CPU time and
+robot-steps/s of each.
 """
 
 from __future__ import annotations
 
 import argparse
-import inspect
 import math
 import time
-from dataclasses import fields
 from typing import Any
 
 from corridornav.design import Controller, load_robot, load_task, tune_gains
+from corridornav.design.stack.avoidance import AvoidanceSettings
 from corridornav.sim import SimOptions
 from corridornav.sim.sonar import SonarOptions
-from corridornav.verification.campaign import CampaignResult, campaign_spec_for, estimated_controller, run_campaigns
+from corridornav.verification.campaign import CampaignResult, campaign_spec_for, run_campaigns
 from corridornav.verification.safety import deployed_safety_claim
 
 from corridornav import load_gains
@@ -50,41 +50,15 @@ def _table(results: list[CampaignResult]) -> None:
               f"{r.upper_bound():.4g} -> {'holds' if c.holds else 'FAILS'} at 0.01")
 
 
-def _accepts_legacy(make: Any, key: str) -> bool:
-    """``make(**{key: "legacy"})`` works and ``make(**{key: <nonsense>})`` is refused: a real option, not a flag."""
-    try:
-        make(**{key: "legacy"})
-    except (TypeError, ValueError):
-        return False
-    try:
-        make(**{key: "no-such-option"})
-    except (TypeError, ValueError):
-        return True
-    return False
+def _legacy_sonar() -> SimOptions:
+    """SimOptions with the legacy sonar model (the model before issue 10: no edge echoes, the axis' incidence)."""
+    return SimOptions(sonar=SonarOptions(model="legacy"))
 
 
-def _legacy_sonar() -> SimOptions | None:
-    """SimOptions with the legacy sonar model, if the simulator has one."""
-    names = {f.name for f in fields(SonarOptions)}
-    for key in ("model", "echo_model", "physics", "sonar_model"):
-        if key in names and _accepts_legacy(SonarOptions, key):
-            return SimOptions(sonar=SonarOptions(**{key: "legacy"}))
-    if callable(getattr(SonarOptions, "legacy", None)):
-        return SimOptions(sonar=SonarOptions.legacy())
-    return None
-
-
-def _legacy_avoidance() -> Any:
-    """A controller factory with the legacy avoidance, if the stack has one."""
-    params = inspect.signature(Controller).parameters
-    robot, gains = load_robot("pioneer-2dx"), load_gains("paper")
-    for key in ("avoidance", "avoidance_mode", "avoidance_selection", "side_selection", "avoidance_model"):
-        if key in params and _accepts_legacy(lambda _g=gains, _r=robot, **kw: Controller(_g, _r, mode="corridor", **kw), key):
-            def factory(gains: Any, robot: Any, scenario: Any, _k: str = key) -> Controller:
-                return Controller(gains, robot, mode=scenario.mode,
-                                  d_wall=scenario.d_wall if scenario.mode != "corridor" else None, **{_k: "legacy"})
-            return factory
-    return None
+def _legacy_avoidance(gains: Any, robot: Any, scenario: Any) -> Controller:
+    """The deployed stack with the first build's avoidance selection (``AvoidanceSettings(policy="legacy")``)."""
+    return Controller(gains, robot, mode=scenario.mode, d_wall=scenario.d_wall if scenario.mode != "corridor" else None,
+                      branch=scenario.branch, avoidance=AvoidanceSettings(policy="legacy"))
 
 
 def _run(label: str, gains: list[Any], robot: Any, spec: Any, **kw: Any) -> list[CampaignResult]:
@@ -104,6 +78,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gains", default=None, help="the design's gain set (TOML); default: tuned here")
     ap.add_argument("--quick", action="store_true", help="60 runs, for a smoke test")
+    ap.add_argument("--current-only", action="store_true", help="only the current sonar model and avoidance")
     args = ap.parse_args()
     runs = 60 if args.quick else args.runs
     robot, task = load_robot("pioneer-2dx"), load_task("paper-corridor")
@@ -117,18 +92,11 @@ def main() -> None:
           f"a2 = {tuned.a2:.4g}, k = {tuned.k:.4g})")
     pair = [load_gains("paper"), tuned]
     _run("current sonar model, current avoidance", pair, robot, spec)
-    legacy_sonar, legacy_avoid = _legacy_sonar(), _legacy_avoidance()
-    if legacy_sonar is None and legacy_avoid is None:
-        print("\nlegacy sonar model: not available; legacy avoidance: not available (this checkout has only the current ones)")
+    if args.current_only:
         return
-    kw: dict[str, Any] = {}
-    if legacy_sonar is not None:
-        kw["options"] = legacy_sonar
-    kw["controller"] = legacy_avoid or estimated_controller
-    label = (f"legacy sonar model: {'yes' if legacy_sonar else 'not available'}, "
-             f"legacy avoidance: {'yes' if legacy_avoid else 'not available'}")
-    _run(label, pair, robot, spec, **kw)
-
+    _run("legacy sonar model, current avoidance", pair, robot, spec, options=_legacy_sonar())
+    _run("current sonar model, legacy avoidance", pair, robot, spec, controller=_legacy_avoidance)
+    _run("legacy sonar model, legacy avoidance", pair, robot, spec, options=_legacy_sonar(), controller=_legacy_avoidance)
 
 if __name__ == "__main__":
     main()
