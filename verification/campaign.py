@@ -42,6 +42,7 @@ Law, A. M., "Simulation Modeling and Analysis", 5th ed., McGraw-Hill (2015), sec
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -65,22 +66,29 @@ from corridornav.sim import (
 )
 from corridornav.sim.runner import deployed_controller
 
+from .executor import executor_for
 from .safety import clopper_pearson_upper
 
 __all__ = [
     "CAMPAIGN_MAPS",
+    "DEFAULT_CHUNK",
     "HAZARD_RANGE",
+    "CampaignChunk",
+    "CampaignInterrupted",
     "CampaignResult",
     "CampaignSpec",
+    "ChunkOutcome",
     "MapFigures",
     "ObstacleBounds",
     "RunRecord",
+    "campaign_chunks",
     "campaign_spec_for",
     "campaign_spec_for_corridor",
     "empirical_roa",
     "estimated_controller",
     "run_campaign",
     "run_campaigns",
+    "run_chunk",
     "run_scenarios",
     "vary_obstacles",
 ]
@@ -537,7 +545,17 @@ class CampaignResult:
     runs : tuple of RunRecord
         In :attr:`RunRecord.index` order.
     traces : tuple of (Scenario, BatchResult, ndarray of int, ndarray of int)
-        Per batch: the layout, the batch, the rows of this gain set's robots in it and their run indices.
+        Per chunk: the layout, the batch, the rows of this gain set's robots in it and their run indices. Empty
+        when the traces were not kept (``run_campaigns(keep_traces=False)``, the default on a Dask cluster).
+    partial : bool
+        The campaign was interrupted: :attr:`runs` holds the completed chunks' runs only (:attr:`n_runs` is what
+        ran, and every figure and bound is computed over those).
+    layouts : tuple of Scenario
+        Every layout of the campaign (what :meth:`trace` needs to re-simulate a run).
+    options : SimOptions or None
+        The simulator options the campaign ran with.
+    controller : callable or None
+        The controller factory it ran with.
     """
 
     spec: CampaignSpec
@@ -545,6 +563,10 @@ class CampaignResult:
     robot: RobotProfile
     runs: tuple[RunRecord, ...]
     traces: tuple[tuple[Scenario, BatchResult, np.ndarray, np.ndarray], ...] = ()
+    partial: bool = False
+    layouts: tuple[Scenario, ...] = ()
+    options: SimOptions | None = None
+    controller: Callable[..., Any] | None = None
 
     @property
     def n_runs(self) -> int:
@@ -594,12 +616,30 @@ class CampaignResult:
         return clopper_pearson_upper(self.n_failures, self.n_runs, confidence)
 
     def trace(self, index: int) -> SimResult:
-        """The full run of campaign run ``index``."""
+        """The full run of campaign run ``index``: from the kept traces, else simulated again.
+
+        A run depends on its seed, start, fault and layout only, so the run simulated alone equals the
+        campaign's run bit for bit (``tests/verification/test_executor.py``).
+
+        Raises
+        ------
+        IndexError
+            No run with that index in this result.
+        """
         for _, batch, rows, idx in self.traces:
             hit = np.flatnonzero(idx == index)
             if hit.size:
                 return batch[int(rows[hit[0]])]
-        raise IndexError(f"CampaignResult.trace: no run with index {index}")
+        rec = next((r for r in self.runs if r.index == index), None)
+        sc = next((s for s in self.layouts if rec is not None and s.name == rec.layout), None)
+        if rec is None or sc is None:
+            raise IndexError(f"CampaignResult.trace: no run with index {index}")
+        side = _side_transducers(self.robot)
+        faults = [[SonarFault(side, *rec.fault)]] if rec.fault is not None and side else [[]]
+        return simulate_batch(sc, self.robot, self.gains, seeds=[rec.seed],
+                              start_poses=_start_poses(sc, np.array([rec.x0]), np.array([rec.phi0])),
+                              controller=self.controller or estimated_controller, options=self.options or SimOptions(),
+                              faults=faults, duration=self.spec.duration)[0]
 
     def worst(self) -> RunRecord:
         """A failed run if any, else the run with the smallest clearance."""
@@ -612,7 +652,8 @@ class CampaignResult:
         return {"n_runs": self.n_runs, "n_collisions": self.n_collisions, "n_failures": self.n_failures,
                 "success_rate": self.success_rate, "collisions_no_fault": self.collisions_no_fault,
                 "collisions_fault": self.collisions_fault, "median_min_clearance": self.median_min_clearance,
-                "upper_bound_95": self.upper_bound(0.95), "maps": list(self.spec.maps), "seed": self.spec.seed}
+                "upper_bound_95": self.upper_bound(0.95), "maps": list(self.spec.maps), "seed": self.spec.seed,
+                "partial": self.partial, "runs_planned": self.spec.runs}
 
     def to_dict(self) -> dict[str, Any]:
         return {"spec": self.spec.to_dict(), "gains": self.gains.name, "robot": self.robot.name, **self.summary(),
@@ -746,8 +787,9 @@ def _overlapped(sc: Scenario, res: SimResult, fault: tuple[float, float] | None)
     return any(np.min(np.hypot(*(pts - h).T)) < HAZARD_RANGE for h in hazards)
 
 
-def _record(name: str, sc: Scenario, res: SimResult, i: int, dr: _MapDraws) -> RunRecord:
-    fault = dr.faults[i]
+def _record(chunk: CampaignChunk, res: SimResult, j: int) -> RunRecord:
+    """The record of run ``j`` of ``chunk`` (``res``: its simulation with one gain set)."""
+    sc, fault = chunk.layout, chunk.faults[j]
     status = str(res.status)
     pos = np.asarray(res.pose[-1, :2], dtype=float)
     t_end = float(res.t[-1])
@@ -761,17 +803,189 @@ def _record(name: str, sc: Scenario, res: SimResult, i: int, dr: _MapDraws) -> R
             if pose is not None:
                 pos = np.asarray(pose[:2], dtype=float)
         phase = _phase(sc, pos, t_end, fault)
-    return RunRecord(map=name, layout=sc.name, index=int(dr.index[i]), seed=int(dr.seeds[i]), x0=float(dr.x0[i]),
-                     phi0=float(dr.phi0[i]), fault=fault, fault_timed=bool(dr.timed[i]),
+    return RunRecord(map=chunk.map, layout=sc.name, index=int(chunk.index[j]), seed=int(chunk.seeds[j]),
+                     x0=float(chunk.x0[j]), phi0=float(chunk.phi0[j]), fault=fault, fault_timed=bool(chunk.timed[j]),
                      fault_overlapped=_overlapped(sc, res, fault), status=status,
                      min_clearance=float(_metric(res.metrics, "min_clearance")), t_end=t_end,
                      position=(float(pos[0]), float(pos[1])), phase=phase, detail=detail)
 
 
+# --------------------------------------------------------------------------------- jobs and chunks
+#: Robots (runs x gain sets) per chunk when ``run_campaigns(chunk=None)``: on this project's 2-core reference
+#: machine a chunk of 512 paper-corridor robots takes a few seconds (about 0.4 M robot-steps at ~150 k robot-steps/s
+#: with the estimated-state stack, ``benchmarks/bench_sim.py``) and records about 0.35 GB of traces, so the
+#: per-chunk overhead (controller set-up, a Dask round trip) stays small and memory stays bounded. The default
+#: 300-run campaign (20 runs per layout) gives one chunk per layout for up to 25 gain sets, as before chunking.
+DEFAULT_CHUNK = 512
+
+
+@dataclass(frozen=True)
+class CampaignChunk:
+    """One unit of campaign work: some runs of one obstacle layout, simulated for every gain set in one batch.
+
+    Everything a worker needs travels in the chunk (nothing is looked up on the worker but the code).
+
+    Attributes
+    ----------
+    number : int
+        Position in the campaign's chunk list.
+    map : str
+        The map's name in the spec.
+    layout : Scenario
+        The obstacle layout run.
+    index : ndarray of int, shape (m,)
+        Campaign-wide run indices (:attr:`RunRecord.index`).
+    seeds : ndarray of int, shape (m,)
+        Simulator seeds.
+    x0, phi0 : ndarray, shape (m,), m and rad
+        Start error states.
+    starts : ndarray, shape (m, 3), (m, m, rad)
+        Start poses.
+    faults : tuple of (float, float) or None
+        Side-sonar fault window per run, s.
+    timed : ndarray of bool, shape (m,)
+        The fault was timed to a hazard.
+    gains : tuple of GainSet
+    robot : RobotProfile
+    options : SimOptions
+    controller : callable
+        Controller factory ``(gains, robot, scenario)``.
+    duration : float or None, s
+    keep_trace : bool
+        Return the batch's traces with the records.
+    """
+
+    number: int
+    map: str
+    layout: Scenario
+    index: np.ndarray
+    seeds: np.ndarray
+    x0: np.ndarray
+    phi0: np.ndarray
+    starts: np.ndarray
+    faults: tuple[tuple[float, float] | None, ...]
+    timed: np.ndarray
+    gains: tuple[GainSet, ...]
+    robot: RobotProfile
+    options: SimOptions
+    controller: Callable[..., Any]
+    duration: float | None
+    keep_trace: bool
+
+    @property
+    def robots(self) -> int:
+        """Robots simulated: runs x gain sets."""
+        return len(self.index) * len(self.gains)
+
+
+@dataclass(frozen=True)
+class ChunkOutcome:
+    """What a chunk sends back: each gain set's records, and the batch only when asked for (``keep_trace``).
+
+    Attributes
+    ----------
+    number : int
+    records : tuple of tuple of RunRecord
+        Per gain set (in :attr:`CampaignChunk.gains` order), per run of the chunk.
+    batch : BatchResult or None
+        Rows ``g * m .. (g + 1) * m - 1`` are gain set ``g``'s robots.
+    """
+
+    number: int
+    records: tuple[tuple[RunRecord, ...], ...]
+    batch: BatchResult | None = None
+
+
+def run_chunk(chunk: CampaignChunk) -> ChunkOutcome:
+    """Simulate one chunk (every gain set on the same draws) and reduce it to records (module level: picklable)."""
+    m, side = len(chunk.index), _side_transducers(chunk.robot)
+    fl = [[SonarFault(side, *f)] if f is not None and side else [] for f in chunk.faults]
+    gl = list(chunk.gains)
+    batch = simulate_batch(chunk.layout, chunk.robot, [g for g in gl for _ in range(m)],
+                           seeds=[int(s) for s in chunk.seeds] * len(gl), start_poses=np.tile(chunk.starts, (len(gl), 1)),
+                           controller=chunk.controller, options=chunk.options, faults=fl * len(gl),
+                           duration=chunk.duration)
+    records = tuple(tuple(_record(chunk, batch[gi * m + j], j) for j in range(m)) for gi in range(len(gl)))
+    return ChunkOutcome(number=chunk.number, records=records, batch=batch if chunk.keep_trace else None)
+
+
+def _side_transducers(robot: RobotProfile) -> tuple[int, ...]:
+    return tuple(sorted({i for pair in robot.sonar.side_pairs().values() for i in pair}))
+
+
+def _check_chunk(chunk: Any) -> int:
+    if chunk is None:
+        return DEFAULT_CHUNK
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ConfigError(f"run_campaigns.chunk: expected a positive integer (robots per chunk), got {chunk!r}")
+    return int(chunk)
+
+
+def campaign_chunks(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignSpec, *, chunk: int | None = None,
+                    options: SimOptions | None = None, controller: Callable[..., Any] = estimated_controller,
+                    keep_traces: bool = False) -> list[CampaignChunk]:
+    """The campaign cut into chunks of at most ``chunk`` robots (runs x gain sets; at least one run each).
+
+    A layout's runs are cut in index order; the chunks are then interleaved round-robin over the layouts (map 1
+    layout 0, map 2 layout 0, ..., map 1 layout 1, ...), so that a campaign stopped early has covered every map.
+
+    Parameters
+    ----------
+    gains : list of GainSet
+    robot : RobotProfile
+    spec : CampaignSpec
+    chunk : int, optional
+        Robots per chunk (default :data:`DEFAULT_CHUNK`).
+    options, controller, keep_traces
+        As :func:`run_campaigns`.
+
+    Returns
+    -------
+    list of CampaignChunk
+        Numbered in order; together they hold every run of the spec exactly once.
+    """
+    per_chunk = max(1, _check_chunk(chunk) // len(gains))
+    lanes: dict[tuple[int, int], list[dict[str, Any]]] = {}
+    first = 0
+    for mi, (name, n) in enumerate(spec.runs_per_map().items()):
+        dr = _draw_map(name, mi, n, first, spec, robot)
+        first += n
+        for li, sc in enumerate(dr.layouts):
+            sel = np.flatnonzero(dr.layout_of == li)
+            poses = _start_poses(sc, dr.x0[sel], dr.phi0[sel]) if sel.size else np.zeros((0, 3))
+            lanes[li, mi] = ([{"map": name, "layout": sc, "index": dr.index[part], "seeds": dr.seeds[part],
+                           "x0": dr.x0[part], "phi0": dr.phi0[part], "starts": poses[lo:lo + per_chunk],
+                           "faults": tuple(dr.faults[i] for i in part), "timed": dr.timed[part]}
+                          for lo in range(0, sel.size, per_chunk) for part in [sel[lo:lo + per_chunk]]])
+    order = [c for row in itertools.zip_longest(*(lanes[k] for k in sorted(lanes))) for c in row if c is not None]
+    return [CampaignChunk(number=k, gains=tuple(gains), robot=robot, options=options or SimOptions(),
+                          controller=controller, duration=spec.duration, keep_trace=keep_traces, **c)
+            for k, c in enumerate(order)]
+
+
+class CampaignInterrupted(KeyboardInterrupt):
+    """A campaign stopped by an interrupt; :attr:`results` holds the completed runs (each result marked partial).
+
+    Attributes
+    ----------
+    results : list of CampaignResult
+        One per gain set, over the chunks that completed (``partial=True``; ``n_runs`` is what ran).
+    """
+
+    def __init__(self, results: list[CampaignResult]) -> None:
+        super().__init__(f"campaign interrupted after {results[0].n_runs if results else 0} runs")
+        self.results = results
+
+
 def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignSpec,
                   progress: Callable[[str], None] | None = None, *, options: SimOptions | None = None,
-                  controller: Callable[..., Any] = estimated_controller) -> list[CampaignResult]:
-    """Run several gain sets on the same campaign draws (common random numbers), in shared batches.
+                  controller: Callable[..., Any] = estimated_controller, executor: Any = None, chunk: int | None = None,
+                  keep_traces: bool | None = None) -> list[CampaignResult]:
+    """Run several gain sets on the same campaign draws (common random numbers), in chunks, on an executor.
+
+    The result does not depend on ``chunk`` or ``executor``: each run's outcome depends on its seed, start,
+    fault and layout only (tested bit for bit, ``tests/verification/test_executor.py``), and the records are
+    merged by run index.
 
     Parameters
     ----------
@@ -779,11 +993,21 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
     robot : RobotProfile
     spec : CampaignSpec
     progress : callable, optional
-        Called with ``"<layout> (k/K)"`` before each batch.
+        Called with ``"<layout> (k/K chunks, n/N runs)"`` after each chunk completes (an exception it raises stops
+        the campaign like an interrupt: ``KeyboardInterrupt`` gives :class:`CampaignInterrupted`).
     options : SimOptions, optional
         Simulator realism (default: everything on); e.g. a legacy sonar model for comparison.
     controller : callable
         Controller factory ``(gains, robot, scenario)`` (default: the deployed stack).
+    executor : None, str, distributed.Client or executor, optional
+        Where the chunks run (:mod:`corridornav.verification.executor`): ``None`` in this process, a scheduler
+        address ``tcp://HOST:PORT`` or a ``distributed.Client`` on a Dask cluster.
+    chunk : int, optional
+        Robots (runs x gain sets) per chunk, default :data:`DEFAULT_CHUNK`.
+    keep_traces : bool, optional
+        Keep every batch's per-step recordings (:attr:`CampaignResult.traces`). Default: kept in-process
+        (figures, :meth:`CampaignResult.trace`), not shipped back from a Dask cluster; without them
+        :meth:`CampaignResult.trace` re-simulates the run (bit-identical, see above).
 
     Returns
     -------
@@ -794,43 +1018,50 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
     ------
     ConfigError
         Bad input (naming the field), e.g. a map that does not exist.
+    CampaignInterrupted
+        On ``KeyboardInterrupt``: carries the results over the completed chunks (``partial=True``).
     """
     gl = [gains] if isinstance(gains, GainSet) else list(gains)
     if not gl or not all(isinstance(g, GainSet) for g in gl):
         raise ConfigError(f"run_campaigns.gains: expected a non-empty list of GainSet, got {gains!r}")
     if not isinstance(spec, CampaignSpec):
         raise ConfigError(f"run_campaign.spec: expected a CampaignSpec, got {type(spec).__name__}")
-    side = tuple(sorted({i for pair in robot.sonar.side_pairs().values() for i in pair}))
-    records: list[list[RunRecord]] = [[] for _ in gl]
-    traces: list[list[tuple[Scenario, BatchResult, np.ndarray, np.ndarray]]] = [[] for _ in gl]
-    jobs = [(m, k) for m in spec.maps for k in range(spec.variants)]
-    first = 0
-    step = 0
-    for mi, (name, n) in enumerate(spec.runs_per_map().items()):
-        dr = _draw_map(name, mi, n, first, spec, robot)
-        first += n
-        for li, sc in enumerate(dr.layouts):
-            step += 1
-            sel = np.flatnonzero(dr.layout_of == li)
-            if not sel.size:
-                continue
-            if progress is not None:
-                progress(f"{sc.name} ({step}/{len(jobs)})")
-            poses = _start_poses(sc, dr.x0[sel], dr.phi0[sel])
-            fl = [[SonarFault(side, *fault)] if (fault := dr.faults[i]) is not None and side else [] for i in sel]
-            m = len(sel)
-            batch = simulate_batch(sc, robot, [g for g in gl for _ in range(m)], seeds=[int(s) for s in dr.seeds[sel]] * len(gl),
-                                   start_poses=np.tile(poses, (len(gl), 1)), controller=controller,
-                                   options=options or SimOptions(), faults=fl * len(gl), duration=spec.duration)
-            for gi in range(len(gl)):
-                rows = np.arange(gi * m, (gi + 1) * m)
-                for k, i in zip(rows, sel, strict=True):
-                    records[gi].append(_record(name, sc, batch[int(k)], int(i), dr))
-                traces[gi].append((sc, batch, rows, dr.index[sel]))
+    ex = executor_for(executor)
+    owned = ex is not executor and hasattr(ex, "close")
+    try:
+        keep = (ex.name == "in-process") if keep_traces is None else bool(keep_traces)
+        chunks = campaign_chunks(gl, robot, spec, chunk=chunk, options=options, controller=controller, keep_traces=keep)
+        done: dict[int, ChunkOutcome] = {}
+        try:
+            for k, outcome in ex.run(run_chunk, chunks):
+                done[k] = outcome
+                if progress is not None:
+                    runs = sum(len(chunks[j].index) for j in done)
+                    progress(f"{chunks[k].layout.name} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
+        except KeyboardInterrupt:
+            raise CampaignInterrupted(_merge(gl, robot, spec, chunks, done, options, controller)) from None
+        return _merge(gl, robot, spec, chunks, done, options, controller)
+    finally:
+        if owned:
+            ex.close()
+
+
+def _merge(gl: list[GainSet], robot: RobotProfile, spec: CampaignSpec, chunks: list[CampaignChunk],
+           done: Mapping[int, ChunkOutcome], options: SimOptions | None, controller: Callable[..., Any]) -> list[CampaignResult]:
+    """Each gain set's result from the completed chunks, records in run-index order."""
+    partial = len(done) < len(chunks)
+    layouts = tuple({c.layout.name: c.layout for c in chunks}.values())
     out = []
     for gi, g in enumerate(gl):
-        runs = tuple(sorted(records[gi], key=lambda r: r.index))
-        out.append(CampaignResult(spec=spec, gains=g, robot=robot, runs=runs, traces=tuple(traces[gi])))
+        runs = tuple(sorted((r for k in sorted(done) for r in done[k].records[gi]), key=lambda r: r.index))
+        traces = []
+        for k in sorted(done):
+            batch = done[k].batch
+            if batch is not None:
+                m = len(chunks[k].index)
+                traces.append((chunks[k].layout, batch, np.arange(gi * m, (gi + 1) * m), chunks[k].index))
+        out.append(CampaignResult(spec=spec, gains=g, robot=robot, runs=runs, traces=tuple(traces), partial=partial,
+                                  layouts=layouts, options=options or SimOptions(), controller=controller))
     return out
 
 

@@ -143,7 +143,10 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         "collisions_no_fault": campaign.collisions_no_fault, "collisions_fault": campaign.collisions_fault,
         "failed_runs": [r.to_dict() for r in fails[:max_listed]], "failed_runs_listed": min(len(fails), max_listed),
         "method_detail": "scipy.stats.beta.ppf(confidence, c + 1, N - c)",
+        "partial": bool(getattr(campaign, "partial", False)), "runs_planned": spec.runs,
     }
+    if evidence["partial"]:
+        detail = f"partial campaign (interrupted: {n} of {spec.runs} planned runs ran; N is what ran). " + detail
     return Claim(id=SAFETY_CLAIM_ID, statement=_STATEMENT, holds=holds, margin=target - bound, method="statistical",
                  detail=detail, assumptions=("runs are independent draws of the campaign's distribution (maps, starts, "
                                              "faults, noise)", "the simulator's sonar, odometry and plant models"),

@@ -1,0 +1,207 @@
+"""Campaign chunks and executors: a run's result depends on its seed only, not on N, the chunking or the executor."""
+
+import sys
+
+import numpy as np
+import pytest
+from corridornav.analysis._io import ConfigError
+from corridornav.design.stack import Controller
+from corridornav.sim import SimOptions, SonarFault, simulate_batch
+from corridornav.sim.sonar import SonarOptions
+from corridornav.verification.campaign import (
+    CampaignInterrupted,
+    CampaignSpec,
+    campaign_chunks,
+    run_campaigns,
+)
+from corridornav.verification.executor import (
+    DaskExecutor,
+    InProcessExecutor,
+    MissingExtraError,
+    check_scheduler_address,
+    executor_for,
+)
+from corridornav.verification.safety import deployed_safety_claim
+
+from corridornav import load_gains, load_robot
+
+ROBOT = load_robot("pioneer-2dx")
+PAPER = load_gains("paper")
+STIFF = PAPER.replace(name="stiffer", k2=PAPER.k2 * 1.5)
+# small and short: two maps, two layouts each, faults on half the robots (some during the 8 s)
+SPEC = CampaignSpec(maps=("paper-corridor", "cluttered"), runs=10, seed=3, variants=2, duration=8.0, fault_share=0.5)
+FIELDS = ("t", "pose", "state", "estimate", "u", "omega", "saturated", "odometry", "ranges", "fresh", "clearance")
+
+
+def _records(res):
+    return [r.to_dict() for r in res.runs]
+
+
+def _same_run(a, b):
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert a.status == b.status and a.events == b.events and a.metrics == b.metrics
+
+
+@pytest.fixture(scope="module")
+def whole():
+    """The campaign in one chunk per layout (the default chunk holds a layout's 2 x 2-3 robots)."""
+    return run_campaigns([PAPER, STIFF], ROBOT, SPEC)
+
+
+def test_chunks_cover_every_run_once_and_interleave_the_maps():
+    chunks = campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=4)
+    idx = np.concatenate([c.index for c in chunks])
+    assert sorted(idx.tolist()) == list(range(SPEC.runs))
+    assert all(c.robots <= 4 for c in chunks) and [c.number for c in chunks] == list(range(len(chunks)))
+    assert chunks[0].map != chunks[1].map  # round-robin over the layouts: a stopped campaign has seen both maps
+    # a chunk smaller than the gain-set count still holds one run (every gain set meets the same draws)
+    assert all(len(c.index) == 1 for c in campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=1))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("chunk", [1, 4])
+def test_chunk_size_does_not_change_a_record_or_a_trace(whole, chunk):
+    split = run_campaigns([PAPER, STIFF], ROBOT, SPEC, chunk=chunk)
+    for a, b in zip(whole, split, strict=True):
+        assert _records(a) == _records(b)
+        assert any(r.fault is not None for r in a.runs)  # the faults are part of what must not move
+        assert len(b.traces) > len(a.traces)  # it really was cut differently
+        for r in a.runs:  # every recorded quantity of every robot, bit for bit
+            _same_run(a.trace(r.index), b.trace(r.index))
+
+
+@pytest.mark.slow
+def test_a_trace_not_kept_is_simulated_again_bit_for_bit(whole):
+    lean = run_campaigns([STIFF], ROBOT, SPEC, chunk=3, keep_traces=False)[0]
+    assert lean.traces == () and _records(lean) == _records(whole[1])
+    for r in (lean.runs[0], next(r for r in lean.runs if r.fault is not None)):
+        _same_run(lean.trace(r.index), whole[1].trace(r.index))
+    with pytest.raises(IndexError, match="CampaignResult.trace: no run with index 99"):
+        lean.trace(99)
+
+
+@pytest.mark.parametrize("sonar", [SonarOptions(), SonarOptions(model="legacy")], ids=["physical", "legacy"])
+@pytest.mark.parametrize("robot", ["pioneer-2dx", "ring24-generic"])
+def test_every_random_quantity_depends_on_the_seed_alone(sonar, robot):
+    """Sensor noise, dropouts, edge detection, wheel noise and slip, faults: a robot's whole run is the same in a
+    batch of 5 and in batches of 2 and 3 in another order (the general sonar fit of the 24-ring included)."""
+    prof = load_robot(robot)
+
+    def factory(g, r, s):
+        return Controller(g, r)
+
+    seeds = [11, 3, 8, 5, 2]
+    starts = np.array([[0.5, y, h] for y, h in zip((0.3, -0.2, 0.0, 0.1, -0.3), (0.0, 0.1, -0.15, 0.05, 0.0),
+                                                    strict=True)])
+    faults = [[], [SonarFault((0,), 1.0, 3.0)], [], [], [SonarFault((1, 2), 0.5)]]
+    kw = {"controller": factory, "options": SimOptions(sonar=sonar), "duration": 5.0}
+    whole = simulate_batch("paper-corridor", prof, PAPER, seeds=seeds, start_poses=starts, faults=faults, **kw)
+    order = [4, 1, 0, 3, 2]
+    a = simulate_batch("paper-corridor", prof, PAPER, seeds=[seeds[i] for i in order[:2]], start_poses=starts[order[:2]],
+                       faults=[faults[i] for i in order[:2]], **kw)
+    b = simulate_batch("paper-corridor", prof, PAPER, seeds=[seeds[i] for i in order[2:]], start_poses=starts[order[2:]],
+                       faults=[faults[i] for i in order[2:]], **kw)
+    for j, i in enumerate(order):
+        _same_run(whole[i], (a[j] if j < 2 else b[j - 2]))
+    assert not np.array_equal(whole[0].odometry, whole[1].odometry)  # the streams do differ between seeds
+
+
+@pytest.mark.slow
+def test_an_interrupt_keeps_the_completed_chunks(whole):
+    calls = []
+
+    def progress(text):
+        calls.append(text)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    chunks = campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=4)
+    with pytest.raises(CampaignInterrupted, match="campaign interrupted after") as info:
+        run_campaigns([PAPER, STIFF], ROBOT, SPEC, progress=progress, chunk=4)
+    part = info.value.results
+    done = sorted(np.concatenate([c.index for c in chunks[:3]]).tolist())
+    assert len(part) == 2 and all(p.partial for p in part) and not whole[0].partial
+    for p, w in zip(part, whole, strict=True):
+        assert [r.index for r in p.runs] == done  # what ran, and only that
+        assert _records(p) == [r.to_dict() for r in w.runs if r.index in done]
+    claim = deployed_safety_claim(part[0], 0.01)
+    assert claim.evidence["runs"] == len(done) < SPEC.runs and claim.evidence["partial"] is True
+    assert part[0].summary()["partial"] is True and part[0].summary()["runs_planned"] == SPEC.runs
+
+
+def test_bad_chunk_and_executor_are_named():
+    with pytest.raises(ConfigError, match=r"run_campaigns.chunk: expected a positive integer .*got 0"):
+        run_campaigns([PAPER], ROBOT, SPEC, chunk=0)
+    with pytest.raises(ConfigError, match=r"run_campaigns.executor: expected None, a scheduler address .*got int"):
+        run_campaigns([PAPER], ROBOT, SPEC, executor=3)
+    assert isinstance(executor_for(None), InProcessExecutor)
+
+
+@pytest.mark.parametrize("address", ["127.0.0.1:8786", "tcp://host", "tcp://h:0", "tcp://h:99999", "http://h:1", 5])
+def test_bad_scheduler_address(address):
+    with pytest.raises(ConfigError, match=r"DaskExecutor.scheduler: expected a scheduler address tcp://HOST:PORT"):
+        DaskExecutor(address)
+    assert check_scheduler_address("tcp://[::1]:8786") == "tcp://[::1]:8786"
+
+
+def _free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_one_error():
+    pytest.importorskip("distributed")
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    with pytest.raises(ConfigError, match=rf"DaskExecutor.scheduler: no Dask scheduler answered at {address} within 1 s"):
+        DaskExecutor(address, timeout=1.0)
+
+
+def test_missing_extra_names_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed now raises ImportError
+    with pytest.raises(MissingExtraError, match=r"corridornav\[distributed\]") as info:
+        DaskExecutor("tcp://127.0.0.1:8786")
+    assert isinstance(info.value, ImportError) and isinstance(info.value, ConfigError)
+
+
+@pytest.fixture(scope="module")
+def cluster_client():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  host="127.0.0.1") as cluster, distributed.Client(cluster) as client:
+        yield client
+
+
+CLEAR = CampaignSpec(maps=("paper-corridor-clear",), runs=20, seed=5, variants=1, duration=6.0, fault_share=0.3)
+
+
+@pytest.mark.slow
+def test_local_cluster_equals_in_process_bit_for_bit(cluster_client):
+    local = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4)[0]
+    seen = []
+    dask = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4, executor=cluster_client, progress=seen.append)[0]
+    assert _records(dask) == _records(local) and not dask.partial
+    assert dask.traces == () and len(seen) == 5 and seen[-1].endswith("(5/5 chunks, 20/20 runs)")
+    assert len(cluster_client.scheduler_info()["workers"]) == 2
+    _same_run(dask.trace(7), local.trace(7))  # re-simulated here from the record, equal to the kept trace
+    # by address too, with the traces shipped back on request
+    address = cluster_client.scheduler.address
+    shipped = run_campaigns([PAPER], ROBOT, CLEAR, chunk=7, executor=address, keep_traces=True)[0]
+    assert _records(shipped) == _records(local) and len(shipped.traces) == 3
+    _same_run(shipped.trace(19), local.trace(19))
+
+
+@pytest.mark.slow
+def test_local_cluster_interrupt_keeps_what_is_done(cluster_client):
+    def stop(_text):
+        raise KeyboardInterrupt
+
+    with pytest.raises(CampaignInterrupted) as info:
+        run_campaigns([PAPER], ROBOT, CLEAR, chunk=4, executor=cluster_client, progress=stop)
+    part = info.value.results[0]
+    local = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4)[0]
+    assert part.partial and part.n_runs == 4  # the one chunk that came back first
+    assert _records(part) == [r.to_dict() for r in local.runs if r.index in {x.index for x in part.runs}]

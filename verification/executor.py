@@ -1,0 +1,175 @@
+"""Where a campaign's chunks run: in this process (the default) or on a Dask cluster.
+
+An executor takes a picklable function and a list of work items and yields ``(position, result)`` pairs,
+position being the item's index in the list, **as the items complete** (in any order). Whoever merges the
+results (:func:`corridornav.verification.campaign.run_campaigns`) orders them by position and by the runs'
+indices, so the merged result does not depend on the executor, on the completion order or on how the work
+was cut (each run's outcome depends on its own seed only, see :func:`corridornav.sim.simulate_batch`).
+
+* :class:`InProcessExecutor`: runs the items one after the other in this process; imports nothing.
+* :class:`DaskExecutor`: submits every item to a Dask cluster (``dask.distributed``, the optional extra
+  ``corridornav[distributed]``), from a scheduler address ``tcp://HOST:PORT`` or a
+  :class:`distributed.Client` the caller made (e.g. on a :class:`distributed.LocalCluster`); results stream back
+  through :func:`distributed.as_completed`. The workers need corridornav (same version) installed: items and
+  results travel with Dask's own serialisation (pickle over the wire; nothing is written to disk).
+
+When the consumer stops iterating (an interrupt, an exception in a progress callback), the Dask executor
+cancels the items that have not finished; what already came back stays with the consumer.
+
+References
+----------
+Dask Development Team, "Dask: Library for dynamic task scheduling" (2016), https://dask.org;
+``distributed`` documentation, "Futures" (``Client.submit``, ``as_completed``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Protocol
+
+from corridornav.analysis._io import ConfigError
+
+__all__ = ["DaskExecutor", "Executor", "InProcessExecutor", "MissingExtraError", "executor_for"]
+
+#: ``tcp://HOST:PORT`` (or ``tls://``): a Dask scheduler address as ``dask scheduler`` prints it.
+_ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+
+
+class MissingExtraError(ImportError, ConfigError):
+    """An optional dependency is not installed; the message names the extra that brings it."""
+
+
+class Executor(Protocol):
+    """What :func:`corridornav.verification.campaign.run_campaigns` needs of an executor."""
+
+    name: str
+
+    def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(position, fn(items[position]))`` for every item, as each completes."""
+        ...
+
+
+class InProcessExecutor:
+    """Every item in this process, in list order (no cluster, no Dask import)."""
+
+    name = "in-process"
+
+    def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(position, fn(item))`` in order."""
+        for k, item in enumerate(items):
+            yield k, fn(item)
+
+
+def check_scheduler_address(address: Any, where: str = "DaskExecutor.scheduler") -> str:
+    """``address`` if it reads ``tcp://HOST:PORT`` or ``tls://HOST:PORT`` with a port in 1..65535.
+
+    Examples
+    --------
+    >>> check_scheduler_address("tcp://127.0.0.1:8786")
+    'tcp://127.0.0.1:8786'
+    """
+    m = _ADDRESS.match(address) if isinstance(address, str) else None
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ConfigError(f"{where}: expected a scheduler address tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786), "
+                          f"got {address!r}")
+    return str(address)
+
+
+def _distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise MissingExtraError("DaskExecutor: needs dask.distributed, which is not installed; install the extra "
+                                "with pip install 'corridornav[distributed]'") from None
+    return distributed
+
+
+class DaskExecutor:
+    """Items as Dask futures on a cluster; results as they complete.
+
+    Parameters
+    ----------
+    scheduler : str or distributed.Client
+        A scheduler address ``tcp://HOST:PORT`` (the executor connects and owns the client: close it with
+        :meth:`close` or use the executor as a context manager) or a client the caller owns.
+    timeout : float, s
+        How long to wait for the scheduler to answer when connecting to an address.
+
+    Raises
+    ------
+    ConfigError
+        A malformed address (naming ``DaskExecutor.scheduler``), a scheduler that does not answer within
+        ``timeout``.
+    MissingExtraError
+        ``dask.distributed`` is not installed (the extra ``corridornav[distributed]``).
+    """
+
+    name = "dask"
+
+    def __init__(self, scheduler: Any, *, timeout: float = 10.0) -> None:
+        dist = _distributed()
+        if isinstance(scheduler, dist.Client):
+            self.client, self._owned = scheduler, False
+        else:
+            address = check_scheduler_address(scheduler)
+            try:
+                self.client, self._owned = dist.Client(address, timeout=timeout, set_as_default=False), True
+            except (OSError, TimeoutError) as exc:
+                raise ConfigError(f"DaskExecutor.scheduler: no Dask scheduler answered at {address} within "
+                                  f"{timeout:g} s ({type(exc).__name__}); start one with 'dask scheduler' and "
+                                  f"'dask worker {address}', or leave --scheduler out to run in-process") from None
+        self.address = str(self.client.scheduler.address) if self.client.scheduler is not None else "?"
+
+    def workers(self) -> int:
+        """Workers connected to the scheduler now."""
+        return len(self.client.scheduler_info().get("workers", {}))
+
+    def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Submit every item, yield ``(position, result)`` as each completes; cancel the rest when stopped early."""
+        dist = _distributed()
+        futures = [self.client.submit(fn, item, pure=False, priority=-k) for k, item in enumerate(items)]
+        position = {f.key: k for k, f in enumerate(futures)}
+        pending = set(position)
+        try:
+            for fut in dist.as_completed(futures):
+                k = position[fut.key]
+                result = fut.result()
+                pending.discard(fut.key)
+                yield k, result
+        finally:
+            left = [f for f in futures if f.key in pending]
+            if left:
+                self.client.cancel(left)
+
+    def close(self) -> None:
+        """Close the client if this executor opened it (a caller's client is left open)."""
+        if self._owned:
+            self.client.close()
+
+    def __enter__(self) -> DaskExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def executor_for(executor: Any) -> Any:
+    """The executor ``run_campaigns(executor=...)`` means: ``None`` in-process, an address or a
+    ``distributed.Client`` a :class:`DaskExecutor`, an object with ``run(fn, items)`` itself.
+
+    Raises
+    ------
+    ConfigError
+        Anything else (naming ``run_campaigns.executor``).
+    """
+    if executor is None:
+        return InProcessExecutor()
+    if isinstance(executor, str):
+        return DaskExecutor(executor)
+    if type(executor).__module__.split(".")[0] == "distributed":  # a Client (it has a run() of its own)
+        return DaskExecutor(executor)
+    if callable(getattr(executor, "run", None)) and isinstance(getattr(executor, "name", None), str):
+        return executor
+    raise ConfigError(f"run_campaigns.executor: expected None, a scheduler address tcp://HOST:PORT, a "
+                      f"distributed.Client or an executor with run(fn, items), got {type(executor).__name__}")
