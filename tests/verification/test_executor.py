@@ -77,7 +77,7 @@ def test_a_trace_not_kept_is_simulated_again_bit_for_bit(whole):
     assert lean.traces == () and _records(lean) == _records(whole[1])
     for r in (lean.runs[0], next(r for r in lean.runs if r.fault is not None)):
         _same_run(lean.trace(r.index), whole[1].trace(r.index))
-    with pytest.raises(IndexError, match="CampaignResult.trace: no run with index 99"):
+    with pytest.raises(IndexError, match=r"CampaignResult\.trace: no run with index 99"):
         lean.trace(99)
 
 
