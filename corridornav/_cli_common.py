@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 __all__ = ["EXIT_FAIL", "EXIT_INPUT", "EXIT_OK", "claim_progress", "count", "envelope", "fmt_margin", "positive",
-           "print_claims", "probability", "verdict_line"]
+           "print_claims", "probability", "scheduler_address", "verdict_line"]
 
 #: Exit status: success (every claim holds / no collision), a claim fails (a run collides, a design is
 #: infeasible), bad input.
@@ -95,6 +95,23 @@ def probability(name: str) -> Callable[[str], float]:
         return v
 
     return conv
+
+
+def scheduler_address(text: str) -> str:
+    """``--scheduler tcp://HOST:PORT``, checked for its form (reaching it is the executor's job).
+
+    Examples
+    --------
+    >>> scheduler_address("tcp://127.0.0.1:8786")
+    'tcp://127.0.0.1:8786'
+    """
+    import re
+
+    m = re.match(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$", text)
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise argparse.ArgumentTypeError(f"--scheduler: expected a Dask scheduler address tcp://HOST:PORT (e.g. "
+                                         f"tcp://127.0.0.1:8786), got {text!r}")
+    return text
 
 
 def print_claims(claims: Sequence[Any], out: Any = None) -> None:

@@ -11,7 +11,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from . import _cli_design, _cli_export, _cli_replay, _cli_sim, _cli_tune
+from . import _cli_campaign, _cli_design, _cli_export, _cli_replay, _cli_sim, _cli_tune
 from ._cli_common import EXIT_FAIL, EXIT_INPUT, EXIT_OK, claim_progress, count, print_claims, probability, verdict_line
 from ._cli_common import envelope as _envelope
 from ._cli_common import positive as _positive
@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("kind", choices=("gains", "robot"))
     s.add_argument("name")
     s.set_defaults(func=_cmd_show)
-    for module in (_cli_sim, _cli_tune, _cli_design, _cli_export, _cli_replay):
+    for module in (_cli_sim, _cli_tune, _cli_design, _cli_export, _cli_replay, _cli_campaign):
         module.register(sub)
     return p
 

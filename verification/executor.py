@@ -95,6 +95,8 @@ class DaskExecutor:
         :meth:`close` or use the executor as a context manager) or a client the caller owns.
     timeout : float, s
         How long to wait for the scheduler to answer when connecting to an address.
+    where : str
+        How error messages name the address (``corridornav campaign`` says ``campaign --scheduler``).
 
     Raises
     ------
@@ -107,16 +109,16 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, scheduler: Any, *, timeout: float = 10.0) -> None:
+    def __init__(self, scheduler: Any, *, timeout: float = 10.0, where: str = "DaskExecutor.scheduler") -> None:
         dist = _distributed()
         if isinstance(scheduler, dist.Client):
             self.client, self._owned = scheduler, False
         else:
-            address = check_scheduler_address(scheduler)
+            address = check_scheduler_address(scheduler, where)
             try:
                 self.client, self._owned = dist.Client(address, timeout=timeout, set_as_default=False), True
             except (OSError, TimeoutError) as exc:
-                raise ConfigError(f"DaskExecutor.scheduler: no Dask scheduler answered at {address} within "
+                raise ConfigError(f"{where}: no Dask scheduler answered at {address} within "
                                   f"{timeout:g} s ({type(exc).__name__}); start one with 'dask scheduler' and "
                                   f"'dask worker {address}', or leave --scheduler out to run in-process") from None
         self.address = str(self.client.scheduler.address) if self.client.scheduler is not None else "?"
