@@ -812,11 +812,12 @@ def _record(chunk: CampaignChunk, res: SimResult, j: int) -> RunRecord:
 
 # --------------------------------------------------------------------------------- jobs and chunks
 #: Robots (runs x gain sets) per chunk when ``run_campaigns(chunk=None)``: on this project's 2-core reference
-#: machine a chunk of 512 paper-corridor robots takes a few seconds (about 0.4 M robot-steps at ~150 k robot-steps/s
-#: with the estimated-state stack, ``benchmarks/bench_sim.py``) and records about 0.35 GB of traces, so the
-#: per-chunk overhead (controller set-up, a Dask round trip) stays small and memory stays bounded. The default
-#: 300-run campaign (20 runs per layout) gives one chunk per layout for up to 25 gain sets, as before chunking.
-DEFAULT_CHUNK = 512
+#: machine a chunk of 256 paper-corridor robots takes about 5 s (measured with ``benchmarks/bench_campaign_scale.py``:
+#: 200-robot chunks took 4-5 s on a LocalCluster worker) and records about 0.11 GB of traces
+#: (:func:`corridornav.sim.runner.memory_estimate`), so the per-chunk overhead (controller set-up, a Dask round trip)
+#: stays small, the batch still vectorises (chunks of 50 robots cost 1.6x the CPU of chunks of 100) and memory stays
+#: bounded. The default 300-run campaign (20 runs per layout) gives one chunk per layout for up to 12 gain sets.
+DEFAULT_CHUNK = 256
 
 
 @dataclass(frozen=True)
@@ -1021,7 +1022,7 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
     CampaignInterrupted
         On ``KeyboardInterrupt``: carries the results over the completed chunks (``partial=True``).
     """
-    gl = [gains] if isinstance(gains, GainSet) else list(gains)
+    gl: list[GainSet] = [gains] if isinstance(gains, GainSet) else list(gains)
     if not gl or not all(isinstance(g, GainSet) for g in gl):
         raise ConfigError(f"run_campaigns.gains: expected a non-empty list of GainSet, got {gains!r}")
     if not isinstance(spec, CampaignSpec):

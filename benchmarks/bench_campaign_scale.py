@@ -1,0 +1,132 @@
+"""Campaign throughput in-process against a 2-worker Dask ``LocalCluster``, and what 30,000 runs would take.
+
+    python benchmarks/bench_campaign_scale.py [--runs 600] [--map paper-corridor] [--chunk 512] [--workers 2]
+                                              [--target-runs 30000] [--no-cluster]
+
+One gain set (the paper's) on one map, the campaign of :func:`corridornav.verification.campaign.campaign_spec_for`
+(``paper-corridor`` task: start envelope, faults, 3 obstacle layouts), traces not kept (what a large campaign
+does; the records are enough for the claim). Both executors first run a small warm-up campaign (numba's JIT, or
+loading its cache, in every process), then the measured one. Printed:
+
+* wall time, runs/s and robot-steps/s (steps counted from each record's ``t_end``) of each executor, and their
+  ratio;
+* peak resident memory (``resource.getrusage(...).ru_maxrss``) of this process and of each worker;
+* the records of the two executors compared (they must be identical: a run depends on its seed only);
+* the extrapolation to ``--target-runs`` at the measured rate, against the issue's target (30,000 runs in
+  <= 2 min, < 2 GB). The extrapolation is linear in the run count (the chunks are independent and of fixed size);
+  the memory estimate adds the records (measured bytes per record) to the measured peak.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import time
+from typing import Any
+
+from corridornav.design import load_robot, load_task
+from corridornav.verification.campaign import campaign_spec_for, run_campaigns
+
+from corridornav import load_gains
+
+TARGET_SECONDS, TARGET_GB = 120.0, 2.0
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux reports kB
+
+
+def _steps(res: Any, dt: float) -> int:
+    return sum(round(r.t_end / dt) + 1 for r in res.runs)
+
+
+def _timed(label: str, gains: Any, robot: Any, spec: Any, **kw: Any) -> tuple[Any, float]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = run_campaigns([gains], robot, spec, keep_traces=False, **kw)[0]
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    steps = _steps(res, robot.dt)
+    print(f"  {label:<26} {res.n_runs:>6} runs in {wall:7.2f} s (this process's CPU {cpu:.2f} s, load average "
+          f"{os.getloadavg()[0]:.2f}): {res.n_runs / wall:8.1f} runs/s, {steps / wall / 1e3:8.1f} k robot-steps/s, "
+          f"{res.n_failures} failures, success {100 * res.success_rate:.1f} %")
+    return res, wall
+
+
+def _record_bytes(res: Any) -> float:
+    """Python heap bytes per record (``tracemalloc`` over a deep copy of a sample: what a campaign keeps per run)."""
+    import copy
+    import tracemalloc
+
+    sample = res.runs[: min(200, len(res.runs))]
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    kept = copy.deepcopy(sample)
+    used = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    del kept
+    return used / max(1, len(sample))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=600)
+    ap.add_argument("--map", default="paper-corridor")
+    ap.add_argument("--chunk", type=int, default=None, help="robots per chunk (default: DEFAULT_CHUNK)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--target-runs", type=int, default=30_000)
+    ap.add_argument("--no-cluster", action="store_true")
+    args = ap.parse_args(argv)
+
+    robot, gains, task = load_robot("pioneer-2dx"), load_gains("paper"), load_task("paper-corridor")
+    spec = campaign_spec_for(task, robot, runs=args.runs, seed=0, maps=(args.map,))
+    warm = campaign_spec_for(task, robot, runs=6, seed=99, maps=(args.map,), duration=5.0)
+    print(f"campaign: {args.runs} runs of the paper's gains on {args.map} (3 layouts, faults), chunk "
+          f"{args.chunk or 'default'}, traces not kept; python {sys.version.split()[0]}")
+
+    t0 = time.perf_counter()
+    run_campaigns([gains], robot, warm, keep_traces=False)
+    print(f"  in-process warm-up (JIT / cache load): {time.perf_counter() - t0:.2f} s")
+    base_mb = _peak_mb()
+    local, t_local = _timed("in-process", gains, robot, spec, chunk=args.chunk)
+    peak_local = _peak_mb()
+    print(f"  peak RSS of this process: {peak_local:.0f} MB (before the measured run: {base_mb:.0f} MB)")
+    rate_local = local.n_runs / t_local
+    rates = {"in-process": rate_local}
+
+    if not args.no_cluster:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            print("  Dask cluster: skipped (install corridornav[distributed])")
+        else:
+            with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                              host="127.0.0.1") as cluster, Client(cluster) as client:
+                t0 = time.perf_counter()
+                run_campaigns([gains], robot, warm, keep_traces=False, executor=client, chunk=2)
+                print(f"  cluster start + warm-up of {args.workers} workers: {time.perf_counter() - t0:.2f} s")
+                dask, t_dask = _timed(f"LocalCluster {args.workers} workers", gains, robot, spec, chunk=args.chunk,
+                                      executor=client)
+                worker_mb = client.run(_peak_mb)
+                print("  peak RSS per worker: " + ", ".join(f"{v:.0f} MB" for v in worker_mb.values()))
+                same = [r.to_dict() for r in dask.runs] == [r.to_dict() for r in local.runs]
+                print(f"  records of the two executors identical: {same}")
+                rates["dask"] = dask.n_runs / t_dask
+                print(f"  ratio cluster / in-process: {rates['dask'] / rate_local:.2f}x runs/s")
+
+    per_record = _record_bytes(local)
+    print(f"\nextrapolation to {args.target_runs} runs (linear in the runs, measured rate; target <= "
+          f"{TARGET_SECONDS:.0f} s, < {TARGET_GB:g} GB):")
+    for name, rate in rates.items():
+        secs = args.target_runs / rate
+        mem_gb = (peak_local + args.target_runs * per_record / 1e6) / 1024.0
+        print(f"  {name:<12} {secs:8.1f} s ({secs / TARGET_SECONDS:.2f}x the 2-min budget, "
+              f"{'meets' if secs <= TARGET_SECONDS else 'misses'} it); memory ~{mem_gb:.2f} GB "
+              f"({per_record:.0f} B per record), {'meets' if mem_gb < TARGET_GB else 'misses'} < {TARGET_GB:g} GB")
+    need = args.target_runs / TARGET_SECONDS
+    print(f"  needed: {need:.0f} runs/s; " + ", ".join(f"{k} reaches {v:.1f} ({v / need:.2f}x)" for k, v in rates.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
