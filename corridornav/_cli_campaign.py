@@ -131,7 +131,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
             executor.close()
     if sys.stderr.isatty():
         sys.stderr.write("\n")
-    claim = deployed_safety_claim(res, target)
+    claim = deployed_safety_claim(res, target, rerun="corridornav campaign --runs {n}")
     summary = {"claim": claim.to_dict(), "campaign": res.to_dict(), "executor": where, "chunk": chunk,
                "partial": res.partial}
     if args.json:

@@ -42,6 +42,7 @@ Law, A. M., "Simulation Modeling and Analysis", 5th ed., McGraw-Hill (2015), sec
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -1034,11 +1035,14 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
         chunks = campaign_chunks(gl, robot, spec, chunk=chunk, options=options, controller=controller, keep_traces=keep)
         done: dict[int, ChunkOutcome] = {}
         try:
-            for k, outcome in ex.run(run_chunk, chunks):
-                done[k] = outcome
-                if progress is not None:
-                    runs = sum(len(chunks[j].index) for j in done)
-                    progress(f"{chunks[k].layout.name} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
+            stream = ex.run(run_chunk, chunks)
+            with contextlib.ExitStack() as stack:
+                stack.callback(getattr(stream, "close", lambda: None))  # closing it cancels what is left (Dask)
+                for k, outcome in stream:
+                    done[k] = outcome
+                    if progress is not None:
+                        runs = sum(len(chunks[j].index) for j in done)
+                        progress(f"{chunks[k].layout.name} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
         except KeyboardInterrupt:
             raise CampaignInterrupted(_merge(gl, robot, spec, chunks, done, options, controller)) from None
         return _merge(gl, robot, spec, chunks, done, options, controller)

@@ -100,7 +100,8 @@ _STATEMENT = ("the deployed stack's per-run failure probability on the campaign'
               "(one-sided Clopper-Pearson bound)")
 
 
-def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95, max_listed: int = 20) -> Claim:
+def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95, max_listed: int = 20,
+                          rerun: str = "corridornav design --campaign {n}") -> Claim:
     """The claim ``deployed_safety`` (method ``statistical``) from a campaign result.
 
     Parameters
@@ -113,6 +114,8 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         Of the one-sided bound.
     max_listed : int
         Failed runs listed in the claim's evidence (all are counted).
+    rerun : str
+        The command suggested when the runs are too few (``{n}``: the runs needed).
 
     Returns
     -------
@@ -130,7 +133,7 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         detail = (f"{c} failures in {n} runs: the {100 * confidence:g} % upper bound {bound:.4g} <= target {target:g}.")
     elif c == 0:
         detail = (f"no failure in {n} runs, but {n} runs cannot show {target:g} at {100 * confidence:g} %: the bound is "
-                  f"{bound:.4g}; run at least {need} (corridornav design --campaign {need}).")
+                  f"{bound:.4g}; run at least {need} ({rerun.format(n=need)}).")
     else:
         where = "; ".join(f"{r.map} seed {r.seed} at t = {r.t_end:.1f} s, ({r.position[0]:.2f}, {r.position[1]:.2f}) m, "
                           f"{r.phase}" for r in fails[:3])

@@ -1,5 +1,6 @@
 """Campaign chunks and executors: a run's result depends on its seed only, not on N, the chunking or the executor."""
 
+import subprocess
 import sys
 
 import numpy as np
@@ -128,6 +129,16 @@ def test_an_interrupt_keeps_the_completed_chunks(whole):
     claim = deployed_safety_claim(part[0], 0.01)
     assert claim.evidence["runs"] == len(done) < SPEC.runs and claim.evidence["partial"] is True
     assert part[0].summary()["partial"] is True and part[0].summary()["runs_planned"] == SPEC.runs
+
+
+def test_in_process_imports_no_dask():
+    code = ("import sys; from corridornav import load_gains, load_robot; "
+            "from corridornav.verification.campaign import CampaignSpec, run_campaigns; "
+            "run_campaigns([load_gains('paper')], load_robot('pioneer-2dx'), CampaignSpec(maps=('paper-corridor-clear',), "
+            "runs=2, variants=1, duration=1.0)); print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('dask', 'distributed')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    assert out.stdout.strip() == "[]"
 
 
 def test_bad_chunk_and_executor_are_named():
