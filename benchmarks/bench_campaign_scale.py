@@ -1,12 +1,14 @@
 """Campaign throughput in-process against a 2-worker Dask ``LocalCluster``, and what 30,000 runs would take.
 
-    python benchmarks/bench_campaign_scale.py [--runs 600] [--map paper-corridor] [--chunk 512] [--workers 2]
-                                              [--target-runs 30000] [--no-cluster]
+    python benchmarks/bench_campaign_scale.py [--runs 600] [--map paper-corridor] [--chunk 100] [--workers 2]
+                                              [--target-runs 30000] [--no-cluster] [--worker-threads 1]
 
 One gain set (the paper's) on one map, the campaign of :func:`corridornav.verification.campaign.campaign_spec_for`
 (``paper-corridor`` task: start envelope, faults, 3 obstacle layouts), traces not kept (what a large campaign
 does; the records are enough for the claim). Both executors first run a small warm-up campaign (numba's JIT, or
-loading its cache, in every process), then the measured one. Printed:
+loading its cache, in every process), then the measured one. The machine may be shared: the CPU seconds used
+(this process's; the workers' summed) are printed beside the wall time, and runs per CPU-second compare the
+executors' work independently of other load. Printed:
 
 * wall time, runs/s and robot-steps/s (steps counted from each record's ``t_end``) of each executor, and their
   ratio;
@@ -42,7 +44,7 @@ def _steps(res: Any, dt: float) -> int:
     return sum(round(r.t_end / dt) + 1 for r in res.runs)
 
 
-def _timed(label: str, gains: Any, robot: Any, spec: Any, **kw: Any) -> tuple[Any, float]:
+def _timed(label: str, gains: Any, robot: Any, spec: Any, **kw: Any) -> tuple[Any, float, float]:
     t0, c0 = time.perf_counter(), time.process_time()
     res = run_campaigns([gains], robot, spec, keep_traces=False, **kw)[0]
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -50,7 +52,7 @@ def _timed(label: str, gains: Any, robot: Any, spec: Any, **kw: Any) -> tuple[An
     print(f"  {label:<26} {res.n_runs:>6} runs in {wall:7.2f} s (this process's CPU {cpu:.2f} s, load average "
           f"{os.getloadavg()[0]:.2f}): {res.n_runs / wall:8.1f} runs/s, {steps / wall / 1e3:8.1f} k robot-steps/s, "
           f"{res.n_failures} failures, success {100 * res.success_rate:.1f} %")
-    return res, wall
+    return res, wall, cpu
 
 
 def _record_bytes(res: Any) -> float:
@@ -72,10 +74,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=600)
     ap.add_argument("--map", default="paper-corridor")
-    ap.add_argument("--chunk", type=int, default=None, help="robots per chunk (default: DEFAULT_CHUNK)")
+    ap.add_argument("--chunk", type=int, default=100, help="robots per chunk (default 100: 6 chunks for 600 runs, "
+                    "so that 2 workers get equal shares; DEFAULT_CHUNK is 256)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--target-runs", type=int, default=30_000)
     ap.add_argument("--no-cluster", action="store_true")
+    ap.add_argument("--worker-threads", type=int, default=1, help="NUMBA_NUM_THREADS of each worker (default 1)")
     args = ap.parse_args(argv)
 
     robot, gains, task = load_robot("pioneer-2dx"), load_gains("paper"), load_task("paper-corridor")
@@ -88,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     run_campaigns([gains], robot, warm, keep_traces=False)
     print(f"  in-process warm-up (JIT / cache load): {time.perf_counter() - t0:.2f} s")
     base_mb = _peak_mb()
-    local, t_local = _timed("in-process", gains, robot, spec, chunk=args.chunk)
+    local, t_local, cpu_local = _timed("in-process", gains, robot, spec, chunk=args.chunk)
     peak_local = _peak_mb()
     print(f"  peak RSS of this process: {peak_local:.0f} MB (before the measured run: {base_mb:.0f} MB)")
     rate_local = local.n_runs / t_local
@@ -100,13 +104,21 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             print("  Dask cluster: skipped (install corridornav[distributed])")
         else:
+            # one numba thread per worker process: the workers already fill the cores (prange threads on top of
+            # them would oversubscribe)
             with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                              host="127.0.0.1") as cluster, Client(cluster) as client:
+                              host="127.0.0.1", env={"NUMBA_NUM_THREADS": str(args.worker_threads)}) as cluster, \
+                    Client(cluster) as client:
                 t0 = time.perf_counter()
                 run_campaigns([gains], robot, warm, keep_traces=False, executor=client, chunk=2)
                 print(f"  cluster start + warm-up of {args.workers} workers: {time.perf_counter() - t0:.2f} s")
-                dask, t_dask = _timed(f"LocalCluster {args.workers} workers", gains, robot, spec, chunk=args.chunk,
+                cpu0 = client.run(time.process_time)
+                dask, t_dask, _ = _timed(f"LocalCluster {args.workers} workers", gains, robot, spec, chunk=args.chunk,
                                       executor=client)
+                cpu1 = client.run(time.process_time)
+                cpu = sum(cpu1[w] - cpu0[w] for w in cpu1)
+                print(f"  workers' CPU: {cpu:.2f} s in total, {dask.n_runs / cpu:.1f} runs per CPU-second "
+                      f"(in-process: {local.n_runs / cpu_local:.1f})")
                 worker_mb = client.run(_peak_mb)
                 print("  peak RSS per worker: " + ", ".join(f"{v:.0f} MB" for v in worker_mb.values()))
                 same = [r.to_dict() for r in dask.runs] == [r.to_dict() for r in local.runs]

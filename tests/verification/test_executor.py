@@ -73,6 +73,20 @@ def test_chunk_size_does_not_change_a_record_or_a_trace(whole, chunk):
 
 
 @pytest.mark.slow
+def test_parallel_kernels_of_a_large_chunk_change_nothing():
+    """A chunk above the kernels' PARALLEL_MIN (numba prange) against chunks of 8 run on the serial kernels."""
+    from corridornav.sim._kernels import PARALLEL_MIN
+
+    spec = CampaignSpec(maps=("cluttered",), runs=PARALLEL_MIN + 6, seed=2, variants=1, duration=4.0, fault_share=0.3)
+    big = run_campaigns([PAPER], ROBOT, spec, chunk=PARALLEL_MIN + 6)[0]
+    small = run_campaigns([PAPER], ROBOT, spec, chunk=8)[0]
+    assert len(big.traces) == 1 and len(small.traces) == 9
+    assert _records(big) == _records(small)
+    for i in (0, 33, PARALLEL_MIN + 5):
+        _same_run(big.trace(i), small.trace(i))
+
+
+@pytest.mark.slow
 def test_a_trace_not_kept_is_simulated_again_bit_for_bit(whole):
     lean = run_campaigns([STIFF], ROBOT, SPEC, chunk=3, keep_traces=False)[0]
     assert lean.traces == () and _records(lean) == _records(whole[1])
