@@ -25,6 +25,7 @@ from corridornav.analysis.gains import GainSet
 from corridornav.analysis.law import commands
 
 from ..robot import RobotProfile
+from ._kernels import law_commands
 from .avoidance import Avoidance, AvoidanceSettings
 from .estimator import ESTIMATORS, Estimate, Estimator, EstimatorSettings, settings_from_kwargs
 from .fuzzy import FuzzyCovariance
@@ -183,7 +184,7 @@ class Controller:
         est = self.estimator_obj.step(obs)
         dt = self.robot.dt if t_prev is None else float(obs.t) - t_prev
         x_use = np.asarray(obs.true_state, dtype=float).copy() if self.state_source == "true" else est.x
-        u, w = commands(x_use[:, 0], x_use[:, 1], self.gains)
+        u, w = self._law(x_use)
         av = self._avoidance(np.asarray(obs.ranges, dtype=float).reshape(self.n, -1), x_use, est, obs, dt)
         u_c = u * np.cos(av["psi"])
         w_c = w + av["omega_p"]
@@ -192,6 +193,14 @@ class Controller:
         if self.record:
             self.history.append({"t": float(obs.t), "u": u_s.copy(), "omega": w_s.copy(), "saturated": sat.copy(), **info})
         return Command(u=u_s, omega=w_s, saturated=sat, info=info)
+
+    def _law(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eqs. (3), (7), (9) on ``x`` (N, 2): the compiled twin of :func:`~corridornav.analysis.law.commands`."""
+        g = self.gains
+        if x.dtype != np.float64 or x.ndim != 2 or x.shape[1] != 2:
+            return commands(x[:, 0], x[:, 1], g)
+        return law_commands(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), g.k1, g.k2, g.a1, g.a2, g.k,
+                            g.u_d)
 
     def _avoidance(self, r: np.ndarray, x_use: np.ndarray, est: Estimate, obs: Observation, dt: float) -> dict[str, np.ndarray]:
         """Eqs. (11)-(15): away from a followed wall (toward its side once it ended), toward the branch after a junction."""
@@ -229,7 +238,9 @@ class Controller:
         }
         if obs.true_state is not None:
             e = np.asarray(obs.true_state, dtype=float) - est.x
-            info["nees"] = np.einsum("ni,nij,nj->n", e, np.linalg.inv(est.P), e)
+            # the filter's information matrix is P^-1 (eq. 22); the held "sonar" estimate has no filter behind it
+            Y = self.filter.Y if self.estimator != "sonar" else np.linalg.inv(est.P)
+            info["nees"] = np.einsum("ni,nij,nj->n", e, Y, e)
         return info
 
 

@@ -154,6 +154,17 @@ class FuzzyCovariance:
         >>> r1.tolist(), r2.tolist()
         ([1.0, 30.0], [10.0, 2.0])
         """
+        p = np.asarray(product, dtype=float)
+        d = np.asarray(diff, dtype=float)
+        if p.ndim != 1 or d.shape != p.shape:
+            return self.reference(p, d)
+        from ._kernels import fuzzy_factors
+
+        return fuzzy_factors(np.ascontiguousarray(p), np.ascontiguousarray(d), *self.product_range, *self.diff_range,
+                             self._c1, self._c2, self.tnorm == "min")
+
+    def reference(self, product: np.ndarray, diff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The numpy form of :meth:`__call__` (the compiled kernel's oracle; any broadcastable shapes)."""
         p = np.nan_to_num(np.asarray(product, dtype=float), nan=np.inf)
         d = np.nan_to_num(np.asarray(diff, dtype=float), nan=np.inf)
         w = self.strengths(p, d)

@@ -32,6 +32,7 @@ How the paper's equations are read here (see ``docs/references.md`` and ``docs/c
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +45,13 @@ __all__ = [
     "predict_information",
     "state_from_info",
 ]
+
+
+def _kernels() -> Any:
+    """The compiled kernels (imported on first use: numba loads only when a filter runs)."""
+    from . import _kernels as k
+
+    return k
 
 
 def inv2(A: np.ndarray) -> np.ndarray:
@@ -113,6 +121,25 @@ def observation_information(
     z = np.asarray(z, dtype=float)
     R = np.asarray(R, dtype=float)
     N, m = z.shape
+    if H is None and h_lin is None and m == 2 and R.shape == (N, 2, 2):
+        # the estimator's case (each robot's own 2x2 R, H = I): the compiled closed form
+        full = np.ones((N, 2), dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        return _kernels().observation_information2(np.ascontiguousarray(z), np.ascontiguousarray(R), full)
+    return _observation_information_reference(z, R, H, mask, h_lin, x_lin)
+
+
+def _observation_information_reference(
+    z: np.ndarray,
+    R: np.ndarray,
+    H: np.ndarray | None = None,
+    mask: np.ndarray | None = None,
+    h_lin: np.ndarray | None = None,
+    x_lin: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy form of :func:`observation_information` (any ``m``, ``H``): the compiled kernel's oracle."""
+    z = np.asarray(z, dtype=float)
+    R = np.asarray(R, dtype=float)
+    N, m = z.shape
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
         keep = mask[:, :, None] & mask[:, None, :]
@@ -144,6 +171,20 @@ def predict_information(
 
     Shapes: ``y`` (N, n), ``Y``, ``F``, ``Q`` (N, n, n) (``F``, ``Q`` may be (n, n)).
     """
+    N, n = y.shape
+    F = np.broadcast_to(np.asarray(F, dtype=float), (N, n, n))
+    Q = np.broadcast_to(np.asarray(Q, dtype=float), (N, n, n))
+    if n == 2:  # closed-form 2x2 algebra, compiled
+        xp = np.zeros((N, 2)) if x_pred is None else np.asarray(x_pred, dtype=float).reshape(N, 2)
+        return _kernels().predict_information2(np.asarray(y, dtype=float), np.asarray(Y, dtype=float), F, Q, xp,
+                                               x_pred is not None)
+    return _predict_information_reference(y, Y, F, Q, x_pred)
+
+
+def _predict_information_reference(
+    y: np.ndarray, Y: np.ndarray, F: np.ndarray, Q: np.ndarray, x_pred: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy form of :func:`predict_information` (any ``n``): the compiled kernel's oracle."""
     N, n = y.shape
     F = np.broadcast_to(np.asarray(F, dtype=float), (N, n, n))
     Q = np.broadcast_to(np.asarray(Q, dtype=float), (N, n, n))
@@ -202,10 +243,33 @@ class DecentralizedInformationFilter:
 
     def __init__(self, dim: int = 2) -> None:
         self.dim = int(dim)
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
         self.y = np.zeros((0, self.dim))
         self.Y = np.zeros((0, self.dim, self.dim))
         self.y_pred = self.y
         self.Y_pred = self.Y
+
+    # ``x`` and ``P`` are computed once per change of ``(y, Y)``: assigning either drops the cache (the estimator
+    # replaces the arrays, never writes into them; callers get copies, so the cache cannot be changed from outside).
+    @property
+    def y(self) -> np.ndarray:
+        """Information vector (eq. 23), shape (N, dim)."""
+        return self._y
+
+    @y.setter
+    def y(self, value: np.ndarray) -> None:
+        self._y = value
+        self._cache = None
+
+    @property
+    def Y(self) -> np.ndarray:
+        """Information matrix (eq. 22), shape (N, dim, dim)."""
+        return self._Y
+
+    @Y.setter
+    def Y(self, value: np.ndarray) -> None:
+        self._Y = value
+        self._cache = None
 
     def reset(self, n: int, x0: np.ndarray, P0: np.ndarray) -> None:
         """Start ``n`` filters at ``x0`` (n, dim) with covariance ``P0`` (n, dim, dim)."""
@@ -218,15 +282,20 @@ class DecentralizedInformationFilter:
     def n(self) -> int:
         return int(self.y.shape[0])
 
+    def _state(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._cache is None:
+            self._cache = state_from_info(self._y, self._Y)[::-1]
+        return self._cache
+
     @property
     def P(self) -> np.ndarray:
-        """Covariance ``Y^-1``, shape (N, dim, dim)."""
-        return _inv(self.Y)
+        """Covariance ``Y^-1``, shape (N, dim, dim) (a copy)."""
+        return self._state()[0].copy()
 
     @property
     def x(self) -> np.ndarray:
-        """Estimate ``Y^-1 y``, shape (N, dim)."""
-        return _mv(self.P, self.y)
+        """Estimate ``Y^-1 y``, shape (N, dim) (a copy)."""
+        return self._state()[1].copy()
 
     def predict(self, F: np.ndarray, Q: np.ndarray, x_pred: np.ndarray | None = None) -> None:
         """Eq. (24) (extended form when ``x_pred = f(x)`` is given)."""
@@ -239,5 +308,5 @@ class DecentralizedInformationFilter:
 
     def nees(self, x_true: np.ndarray) -> np.ndarray:
         """Normalised estimation error squared ``e^T Y e`` with ``e = x_true - x``, shape (N,)."""
-        e = np.asarray(x_true, dtype=float) - self.x
+        e = np.asarray(x_true, dtype=float) - self._state()[1]
         return np.einsum("ni,nij,nj->n", e, self.Y, e)

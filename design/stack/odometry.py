@@ -27,7 +27,8 @@ import numpy as np
 
 from ..robot import RobotProfile
 
-__all__ = ["body_velocity", "check_wheel_speeds", "odometry_jacobian", "odometry_noise", "odometry_step"]
+__all__ = ["body_velocity", "check_wheel_speeds", "odometry_jacobian", "odometry_jacobian_reference", "odometry_noise",
+           "odometry_noise_reference", "odometry_step", "odometry_step_reference"]
 
 SCHEMES = ("exact", "paper")
 
@@ -84,6 +85,20 @@ def odometry_step(
     >>> float(x[0]), float(p[0])
     (0.0, 0.0)
     """
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme: expected one of {', '.join(SCHEMES)}, got {scheme!r}")
+    args = _vectors(x_tilde, phi, u, omega)
+    if args is None:
+        return odometry_step_reference(x_tilde, phi, u, omega, dt, scheme)
+    from ._kernels import odometry_step_nb
+
+    return odometry_step_nb(*args, float(dt), scheme == "exact")
+
+
+def odometry_step_reference(
+    x_tilde: np.ndarray, phi: np.ndarray, u: np.ndarray, omega: np.ndarray, dt: float, scheme: str = "exact"
+) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy form of :func:`odometry_step` (any broadcastable shapes): the compiled kernel's oracle."""
     phi_new = phi + omega * dt
     if scheme == "exact":
         half = omega * dt / 2
@@ -93,8 +108,28 @@ def odometry_step(
     raise ValueError(f"scheme: expected one of {', '.join(SCHEMES)}, got {scheme!r}")
 
 
+def _vectors(*arrays: object) -> tuple[np.ndarray, ...] | None:
+    """The arguments as contiguous float64 vectors of one length (the kernels' input), else None."""
+    out = tuple(np.ascontiguousarray(a, dtype=float) for a in arrays)
+    n = out[0].shape
+    return out if len(n) == 1 and all(a.shape == n for a in out) else None
+
+
 def odometry_jacobian(phi: np.ndarray, u: np.ndarray, omega: np.ndarray, dt: float, scheme: str = "exact") -> np.ndarray:
     """Jacobian ``F = d(x+, phi+)/d(x, phi)`` of :func:`odometry_step`, shape (N, 2, 2)."""
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme: expected one of {', '.join(SCHEMES)}, got {scheme!r}")
+    args = _vectors(phi, u, omega)
+    if args is None:
+        return odometry_jacobian_reference(phi, u, omega, dt, scheme)
+    from ._kernels import odometry_jacobian_nb
+
+    return odometry_jacobian_nb(*args, float(dt), scheme == "exact")
+
+
+def odometry_jacobian_reference(phi: np.ndarray, u: np.ndarray, omega: np.ndarray, dt: float,
+                                scheme: str = "exact") -> np.ndarray:
+    """The numpy form of :func:`odometry_jacobian`: the compiled kernel's oracle."""
     n = np.shape(phi)[0]
     F = np.zeros((n, 2, 2))
     F[:, 0, 0] = 1.0
@@ -127,6 +162,22 @@ def odometry_noise(
         (model mismatch: walls not exactly straight, wheel slip); a random walk of
         ``floor^2 dt`` per period.
     """
+    om = robot.odometry
+    q_tick = 2 * math.pi * robot.wheel_radius / om.ticks_per_rev / math.sqrt(12.0)
+    ph = np.ascontiguousarray(phi, dtype=float)
+    w = np.ascontiguousarray(wheel_speeds, dtype=float)
+    if ph.ndim != 1 or w.shape != (ph.shape[0], 2):
+        return odometry_noise_reference(phi, wheel_speeds, dt, robot, floor)
+    from ._kernels import odometry_noise_nb
+
+    return odometry_noise_nb(ph, w, float(dt), float(robot.track_width), float(om.wheel_noise), q_tick,
+                             float(om.radius_error), float(om.track_error), float(floor[0]), float(floor[1]))
+
+
+def odometry_noise_reference(
+    phi: np.ndarray, wheel_speeds: np.ndarray, dt: float, robot: RobotProfile, floor: tuple[float, float] = (1e-4, 1e-4)
+) -> np.ndarray:
+    """The numpy form of :func:`odometry_noise`: the compiled kernel's oracle."""
     om = robot.odometry
     b = robot.track_width
     s = np.asarray(wheel_speeds, dtype=float) * dt

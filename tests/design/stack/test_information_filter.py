@@ -127,3 +127,19 @@ def test_nees_round_robin_not_overconfident(paper, pioneer):
     anees = out.nees[30:].mean(axis=1)
     assert (anees <= hi).mean() >= 0.9
     assert 1.2 <= out.nees[30:].mean() <= 2.2
+
+
+def test_state_cache_follows_assignments_and_is_not_shared(rng):
+    """``x`` / ``P`` are computed once per ``(y, Y)``: assigning either recomputes them; callers get copies."""
+    f = DecentralizedInformationFilter()
+    f.reset(3, rng.standard_normal((3, 2)), np.broadcast_to(np.eye(2), (3, 2, 2)))
+    x0 = f.x
+    x0[:] = 99.0  # a caller writing into its copy does not change the filter
+    np.testing.assert_array_equal(f.x, state_from_info(f.y, f.Y)[0])
+    f.Y = 4.0 * f.Y
+    np.testing.assert_array_equal(f.P, state_from_info(f.y, f.Y)[1])
+    np.testing.assert_array_equal(f.x, state_from_info(f.y, f.Y)[0])
+    f.y = f.y + 1.0
+    np.testing.assert_array_equal(f.x, state_from_info(f.y, f.Y)[0])
+    f.predict(np.eye(2), 0.1 * np.eye(2))
+    np.testing.assert_array_equal(f.x, state_from_info(f.y, f.Y)[0])

@@ -1,0 +1,276 @@
+"""Compiled per-robot kernels of the controller stack (numba, ``cache=True``, serial, no fastmath).
+
+Each kernel is the twin of a numpy reference in the public modules, which stays the oracle
+(``tests/design/stack/test_kernels.py`` checks kernel == reference on random inputs to 1e-12):
+
+- :func:`predict_information2` - eq. (24) with closed-form 2x2 algebra
+  (:func:`~corridornav.design.stack.information_filter.predict_information`);
+- :func:`observation_information2` - eq. (26) read as ``I = R^-1`` with a component mask
+  (:func:`~corridornav.design.stack.information_filter.observation_information`, ``H = I``);
+- :func:`fuzzy_factors` - Table 1's rule base, fuzzy-mean defuzzification
+  (:meth:`~corridornav.design.stack.fuzzy.FuzzyCovariance.__call__`);
+- :func:`odometry_step_nb`, :func:`odometry_jacobian_nb`, :func:`odometry_noise_nb` - eqs. (19)-(20) and
+  the process noise of eq. (24) (:mod:`~corridornav.design.stack.odometry`);
+- :func:`law_commands` - the law of eqs. (3), (7), (9) (:func:`corridornav.analysis.law.commands`, the
+  single source of the law; this twin is tested equal to it).
+
+Why compiled: at ``N = 1`` the numpy forms cost one call overhead (~1 us) per elementwise operation,
+tens of operations per function; a kernel is one call. Every kernel loops over robots independently
+with scalar arithmetic, so a robot's result does not depend on ``N`` (the simulator's batch equals its
+single runs bit for bit). The kernels do no validation: the public functions check their input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "fuzzy_factors",
+    "law_commands",
+    "observation_information2",
+    "odometry_jacobian_nb",
+    "odometry_noise_nb",
+    "odometry_step_nb",
+    "predict_information2",
+]
+
+
+@njit(cache=True, inline="always")
+def _np_sinc_pi(half):  # pragma: no cover - compiled
+    """``numpy.sinc(half / pi)`` evaluated the way numpy does (``sin(pi x) / (pi x)``, 1e-20 at 0)."""
+    x = half / math.pi
+    if x == 0.0:
+        x = 1.0e-20
+    y = math.pi * x
+    return math.sin(y) / y
+
+
+@njit(cache=True, inline="always")
+def _law_sinc(x):  # pragma: no cover - compiled
+    """``sin(x)/x`` as :mod:`corridornav.analysis.backend` evaluates it (Taylor series for ``|x| < 1e-4``)."""
+    if abs(x) < 1e-4:
+        x2 = x * x
+        return 1.0 - x2 / 6.0 + x2 * x2 / 120.0
+    return math.sin(x) / x
+
+
+@njit(cache=True)
+def predict_information2(y, Y, F, Q, x_pred, has_x_pred):  # pragma: no cover - compiled
+    """Eq. (24) for ``N`` 2-state filters: ``Y+ = [F Y^-1 F^T + Q]^-1``; ``y+ = Y+ x_pred`` or ``L y``.
+
+    Parameters
+    ----------
+    y : ndarray, shape (N, 2)
+    Y, F, Q : ndarray, shape (N, 2, 2)
+    x_pred : ndarray, shape (N, 2)
+        ``f(x)`` (used when ``has_x_pred``).
+    has_x_pred : bool
+
+    Returns
+    -------
+    y_pred : ndarray, shape (N, 2)
+    Y_pred : ndarray, shape (N, 2, 2)
+    """
+    n = y.shape[0]
+    yo = np.empty((n, 2))
+    Yo = np.empty((n, 2, 2))
+    for i in range(n):
+        a, b, c, d = Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1]
+        det = a * d - b * c
+        p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det  # P(k-1) = Y^-1
+        f00, f01, f10, f11 = F[i, 0, 0], F[i, 0, 1], F[i, 1, 0], F[i, 1, 1]
+        # G = F P, then F P F^T + Q
+        g00 = f00 * p00 + f01 * p10
+        g01 = f00 * p01 + f01 * p11
+        g10 = f10 * p00 + f11 * p10
+        g11 = f10 * p01 + f11 * p11
+        s00 = g00 * f00 + g01 * f01 + Q[i, 0, 0]
+        s01 = g00 * f10 + g01 * f11 + Q[i, 0, 1]
+        s10 = g10 * f00 + g11 * f01 + Q[i, 1, 0]
+        s11 = g10 * f10 + g11 * f11 + Q[i, 1, 1]
+        det = s00 * s11 - s01 * s10
+        q00, q01, q10, q11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+        Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = q00, q01, q10, q11
+        if has_x_pred:
+            v0, v1 = x_pred[i, 0], x_pred[i, 1]
+        else:  # L y = Y+ F P y = Y+ F x
+            x0 = p00 * y[i, 0] + p01 * y[i, 1]
+            x1 = p10 * y[i, 0] + p11 * y[i, 1]
+            v0 = f00 * x0 + f01 * x1
+            v1 = f10 * x0 + f11 * x1
+        yo[i, 0] = q00 * v0 + q01 * v1
+        yo[i, 1] = q10 * v0 + q11 * v1
+    return yo, Yo
+
+
+@njit(cache=True)
+def observation_information2(z, R, mask):  # pragma: no cover - compiled
+    """Eq. (26) with ``H = I`` for ``N`` 2-component observations: ``I = R^-1``, ``i = R^-1 z``.
+
+    Unobserved components (``mask`` False) contribute nothing: the information is that of the observed
+    sub-vector (``1 / R_kk`` for one component).
+
+    Parameters
+    ----------
+    z : ndarray, shape (N, 2)
+    R : ndarray, shape (N, 2, 2)
+    mask : ndarray, shape (N, 2), bool
+
+    Returns
+    -------
+    i : ndarray, shape (N, 2)
+    I : ndarray, shape (N, 2, 2)
+    """
+    n = z.shape[0]
+    io = np.zeros((n, 2))
+    Io = np.zeros((n, 2, 2))
+    for k in range(n):
+        m0, m1 = mask[k, 0], mask[k, 1]
+        if m0 and m1:
+            a, b, c, d = R[k, 0, 0], R[k, 0, 1], R[k, 1, 0], R[k, 1, 1]
+            det = a * d - b * c
+            r00, r01, r10, r11 = d / det, -b / det, -c / det, a / det
+            Io[k, 0, 0], Io[k, 0, 1], Io[k, 1, 0], Io[k, 1, 1] = r00, r01, r10, r11
+            io[k, 0] = r00 * z[k, 0] + r01 * z[k, 1]
+            io[k, 1] = r10 * z[k, 0] + r11 * z[k, 1]
+        elif m0:
+            r00 = 1.0 / R[k, 0, 0]
+            Io[k, 0, 0] = r00
+            io[k, 0] = r00 * z[k, 0] + 0.0 * 0.0
+        elif m1:
+            r11 = 1.0 / R[k, 1, 1]
+            Io[k, 1, 1] = r11
+            io[k, 1] = 0.0 * 0.0 + r11 * z[k, 1]
+    return io, Io
+
+
+@njit(cache=True, inline="always")
+def _tri(x, lo, hi, n_sets, j):  # pragma: no cover - compiled
+    """Degree of set ``j`` of ``n_sets`` equally spaced triangles on ``[lo, hi]`` (x clamped)."""
+    x = min(max(x, lo), hi)
+    h = (hi - lo) / (n_sets - 1)
+    return max(0.0, 1.0 - abs(x - (lo + h * j)) / h)
+
+
+@njit(cache=True)
+def fuzzy_factors(product, diff, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pragma: no cover - compiled
+    """Table 1's R1, R2 for ``N`` robots (fuzzy mean of the eight rules' singletons).
+
+    Parameters
+    ----------
+    product, diff : ndarray, shape (N,)
+        ``d_left d_right`` (m^2) and eq. (17)'s ``diff`` (m); NaN reads as +inf (clamped to the top set).
+    p_lo, p_hi, d_lo, d_hi : float
+        The product's and ``|diff|``'s ranges.
+    c1, c2 : ndarray, shape (4, 2)
+        Consequent singletons (rows ``|diff|`` sets, columns product sets).
+    use_min : bool
+        ``min`` t-norm (else the product).
+
+    Returns
+    -------
+    r1, r2 : ndarray, shape (N,)
+    """
+    n = product.shape[0]
+    r1 = np.empty(n)
+    r2 = np.empty(n)
+    for k in range(n):
+        p = product[k]
+        d = diff[k]
+        if math.isnan(p):
+            p = math.inf
+        if math.isnan(d):
+            d = math.inf
+        d = abs(d)
+        tot = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for a in range(4):
+            md = _tri(d, d_lo, d_hi, 4, a)
+            for b in range(2):
+                mp = _tri(p, p_lo, p_hi, 2, b)
+                w = min(md, mp) if use_min else md * mp
+                tot += w
+                s1 += w * c1[a, b]
+                s2 += w * c2[a, b]
+        r1[k] = s1 / tot
+        r2[k] = s2 / tot
+    return r1, r2
+
+
+@njit(cache=True)
+def odometry_step_nb(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compiled
+    """Eq. (20) over ``N`` robots (all (N,) arrays; ``exact``: the closed form, else the paper's)."""
+    n = x_tilde.shape[0]
+    xo = np.empty(n)
+    po = np.empty(n)
+    for i in range(n):
+        po[i] = phi[i] + omega[i] * dt
+        if exact:
+            half = omega[i] * dt / 2
+            xo[i] = x_tilde[i] + u[i] * dt * math.sin(phi[i] + half) * _np_sinc_pi(half)
+        else:
+            xo[i] = x_tilde[i] + u[i] * dt * math.sin(po[i])
+    return xo, po
+
+
+@njit(cache=True)
+def odometry_jacobian_nb(phi, u, omega, dt, exact):  # pragma: no cover - compiled
+    """Jacobian of eq. (20), shape (N, 2, 2)."""
+    n = phi.shape[0]
+    F = np.zeros((n, 2, 2))
+    for i in range(n):
+        F[i, 0, 0] = 1.0
+        F[i, 1, 1] = 1.0
+        if exact:
+            half = omega[i] * dt / 2
+            F[i, 0, 1] = u[i] * dt * math.cos(phi[i] + half) * _np_sinc_pi(half)
+        else:
+            F[i, 0, 1] = u[i] * dt * math.cos(phi[i] + omega[i] * dt)
+    return F
+
+
+@njit(cache=True)
+def odometry_noise_nb(phi, wheels, dt, b, wheel_noise, q_tick, radius_error, track_error, f0, f1):  # pragma: no cover
+    """Process noise ``Q`` of eq. (24) for one period, shape (N, 2, 2) (see :func:`.odometry.odometry_noise`)."""
+    n = phi.shape[0]
+    Q = np.empty((n, 2, 2))
+    qt2 = q_tick**2
+    for i in range(n):
+        sl = wheels[i, 0] * dt
+        sr = wheels[i, 1] * dt
+        vl = (wheel_noise * abs(sl)) ** 2 + qt2
+        vr = (wheel_noise * abs(sr)) ** 2 + qt2
+        ds = (sl + sr) / 2
+        dth = (sr - sl) / b
+        var_s = (vl + vr) / 4
+        var_t = (vl + vr) / b**2 + (2 * radius_error * abs(ds) / b) ** 2 + (track_error * dth) ** 2
+        cov_st = (vr - vl) / (2 * b)
+        a = math.sin(phi[i] + dth / 2)
+        c = ds * math.cos(phi[i] + dth / 2) / 2
+        Q[i, 0, 0] = a * a * var_s + 2 * a * c * cov_st + c * c * var_t + f0**2 * dt
+        Q[i, 0, 1] = a * cov_st + c * var_t
+        Q[i, 1, 0] = Q[i, 0, 1]
+        Q[i, 1, 1] = var_t + f1**2 * dt
+    return Q
+
+
+@njit(cache=True)
+def law_commands(x_tilde, phi, k1, k2, a1, a2, k, u_d):  # pragma: no cover - compiled
+    """Eqs. (3), (7), (9) (clipped linear speed) over ``N`` robots: ``(u, omega)``, each shape (N,)."""
+    n = x_tilde.shape[0]
+    u = np.empty(n)
+    w = np.empty(n)
+    for i in range(n):
+        x = x_tilde[i]
+        p = phi[i]
+        a = u_d - k * abs(x)
+        c = math.cos(p)
+        # numpy.maximum propagates NaN (a non-finite command must stay visible to the caller)
+        ui = (a if (a >= 0.0 or math.isnan(a)) else 0.0) * (c if (c >= 0.0 or math.isnan(c)) else 0.0)
+        u[i] = ui
+        w[i] = -(k1 / (a1 + abs(p))) * p - (k2 / (a2 + abs(x))) * x * ui * _law_sinc(p)
+    return u, w
