@@ -11,6 +11,7 @@ import dataclasses
 import io
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,8 @@ import numpy as np
 from corridornav.analysis._io import ConfigError, atomic_write_bytes
 from corridornav.analysis.jsonio import float_from_json, to_jsonable, write_json
 
-__all__ = ["EVENT_KINDS", "SETTLE_BAND", "BatchResult", "Event", "RunMetrics", "SimResult", "Traces", "compute_metrics"]
+__all__ = ["EVENT_KINDS", "SETTLE_BAND", "BatchResult", "Event", "RunMetrics", "SimResult", "Traces", "compute_metrics",
+           "compute_metrics_batch"]
 
 #: Settling band ``(|x_tilde| m, |phi| rad)`` of the ``settle_time`` metric.
 SETTLE_BAND = (0.05, math.radians(5.0))
@@ -176,6 +178,48 @@ def compute_metrics(t: np.ndarray, pose: np.ndarray, state: np.ndarray, u: np.nd
         duration=float(t[-1]) if t.size else 0.0,
         no_echo_fraction=float((fresh & (ranges >= range_max)).sum() / nf) if nf else 0.0,
     )
+
+
+def compute_metrics_batch(t: np.ndarray, pose: np.ndarray, state: np.ndarray, u: np.ndarray, omega: np.ndarray,
+                          clearance: np.ndarray, track_width: float, collided: np.ndarray,
+                          goal_time: Sequence[float | None], ranges: np.ndarray, fresh: np.ndarray,
+                          range_max: float) -> list[RunMetrics]:
+    """:func:`compute_metrics` of ``G`` runs of equal length ``L`` at once (the arrays with a leading axis G).
+
+    Shapes: ``t`` (L,), ``pose`` (G, L, 3), ``state`` (G, L, 2), ``u``, ``omega``, ``clearance`` (G, L), ``ranges``,
+    ``fresh`` (G, L, n_sonar), ``collided`` (G,), ``goal_time`` G entries. Every reduction runs along one run's own
+    rows, so each run's metrics are bit for bit those of :func:`compute_metrics` on its rows (a test checks it).
+    """
+    G, L = np.shape(u)
+    if L == 0:
+        return [compute_metrics(t, pose[g], state[g], u[g], omega[g], clearance[g], track_width, bool(collided[g]),
+                                goal_time[g], ranges[g], fresh[g], range_max) for g in range(G)]
+    x, ph = state[:, :, 0], state[:, :, 1]
+    inside = (np.abs(x) <= SETTLE_BAND[0]) & (np.abs(ph) <= SETTLE_BAND[1])
+    outside = ~inside
+    any_out = outside.any(axis=1)
+    last_out = L - 1 - np.argmax(outside[:, ::-1], axis=1)
+    wheel = np.abs(u) + np.abs(omega) * track_width / 2
+    nf = fresh.sum(axis=1).sum(axis=1)
+    no_echo = (fresh & (ranges >= range_max)).sum(axis=1).sum(axis=1)
+    cols = {
+        "min_clearance": np.min(clearance, axis=1), "max_abs_omega": np.max(np.abs(omega), axis=1),
+        "max_wheel_speed": np.max(wheel, axis=1), "rms_lateral_error": np.sqrt(np.mean(x * x, axis=1)),
+        "max_abs_lateral_error": np.max(np.abs(x), axis=1), "max_abs_heading_error": np.max(np.abs(ph), axis=1),
+    }
+    d = np.diff(pose[:, :, :2], axis=1)
+    distance = np.sum(np.hypot(d[:, :, 0], d[:, :, 1]), axis=1) if L > 1 else np.zeros(G)
+    out = []
+    for g in range(G):
+        settle = None
+        if inside[g, -1]:
+            settle = float(t[last_out[g] + 1]) if any_out[g] else float(t[0])
+        out.append(RunMetrics(
+            collision=bool(collided[g]), **{k: float(v[g]) for k, v in cols.items()}, distance=float(distance[g]),
+            settle_time=settle, goal_reached=goal_time[g] is not None, time_to_goal=goal_time[g], duration=float(t[-1]),
+            no_echo_fraction=float(no_echo[g] / nf[g]) if nf[g] else 0.0,
+        ))
+    return out
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from corridornav.design.stack.interface import BatchController, Command, Observa
 from . import _kernels
 from .geometry import footprint_clearances, footprint_surface_distances
 from .odometry import Odometry
-from .result import BatchResult, Event, SimResult, compute_metrics
+from .result import BatchResult, Event, RunMetrics, SimResult, compute_metrics_batch
 from .sonar import SonarModel, SonarOptions
 from .world import ReferenceTracker, Scenario, load_scenario
 
@@ -425,11 +425,19 @@ class _Trace:
     def robot_major(self, rows: int, length: np.ndarray) -> dict[str, np.ndarray]:
         """The first ``rows`` rows as (N, rows, ...) arrays, each robot's last valid row held to the end."""
         out = {k: getattr(self, k)[:rows].swapaxes(0, 1) for k in self.NAMES}
-        for i, L in enumerate(int(v) for v in length):
+        for L, idx in _by_length(length):
+            if rows <= L:
+                continue
             for k in ("pose", "state", "estimate", "odometry", "ranges", "clearance"):
-                out[k][i, L:] = out[k][i, L - 1]
-            out["fresh"][i, L:] = False
+                out[k][idx, L:] = out[k][idx, L - 1][:, None]
+            out["fresh"][idx, L:] = False
         return out
+
+
+def _by_length(length: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """The robots grouped by their number of valid rows: ``[(L, indices), ...]`` (a batch has few distinct L)."""
+    lengths = np.asarray(length, dtype=np.int64)
+    return [(int(L), np.flatnonzero(lengths == L)) for L in np.unique(lengths)]
 
 
 def _plant_params(robot: RobotProfile, options: SimOptions, odo: Odometry) -> np.ndarray:
@@ -440,6 +448,12 @@ def _plant_params(robot: RobotProfile, options: SimOptions, odo: Odometry) -> np
     guard = 1e-3  # m, beyond the kernel's own bound on the footprint's travel per period
     return np.array([h, acc, alp, robot.wheel_speed_max, robot.track_width / 2, odo.true_track, robot.footprint_radius,
                      guard])
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 class _Loop:
@@ -477,8 +491,11 @@ class _Loop:
         self.enc = np.zeros((n, 2))
         self.cmin = np.zeros(n)
         self.hit = np.zeros(n, dtype=bool)
+        self.any_fault = any(inp.faults)
 
     def _faulted(self, readings: np.ndarray, trans: np.ndarray, t_fire: float) -> np.ndarray:
+        if not self.any_fault:
+            return readings
         for i, fl in enumerate(self.inp.faults):
             for f in fl:
                 if f.start <= t_fire < f.stop:
@@ -506,8 +523,10 @@ class _Loop:
 
     def _command(self, tk: float, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
         n = self.n
-        obs = Observation(t=tk, ranges=self.held.copy(), fresh=self.fresh.copy(), wheel_speeds=self.enc_speed.copy(),
-                          true_state=xs.copy())
+        # the held ring is written in place next period (a controller may keep what it was given): a copy; the
+        # other arrays are new every period: read-only views (a controller cannot change what is recorded)
+        obs = Observation(t=tk, ranges=self.held.copy(), fresh=_read_only(self.fresh),
+                          wheel_speeds=_read_only(self.enc_speed), true_state=_read_only(xs))
         cmd = self.ctrl.step(obs)
         u = np.asarray(cmd.u, dtype=float).reshape(-1)
         w = np.asarray(cmd.omega, dtype=float).reshape(-1)
@@ -580,8 +599,12 @@ class _Loop:
             rd_all = np.zeros((n, F))
             rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
             rd_all = self._faulted(rd_all, trans, tk)
-            self.held[np.ix_(live, trans)] = rd_all[live]
-            self.fresh[np.ix_(live, trans)] = True
+            if len(live) == n:
+                self.held[:, trans] = rd_all
+                self.fresh[:, trans] = True
+            else:
+                self.held[np.ix_(live, trans)] = rd_all[live]
+                self.fresh[np.ix_(live, trans)] = True
         stopped = ~self.moving & ~self.hit & (self.length == k + 1)
         if stopped.any():
             self.trace.clearance[k, stopped] = self._clearance(stopped)
@@ -625,6 +648,41 @@ def _intervals(mask: np.ndarray, t: np.ndarray, dt: float) -> list[tuple[float, 
     return [(float(t[s]), float(t[e - 1] + dt)) for s, e in zip(starts, ends, strict=True)]
 
 
+def _sonar_invalid_batch(ranges: np.ndarray, t: np.ndarray, length: np.ndarray, dt: float,
+                         robot: RobotProfile) -> list[list[Event]]:
+    """:func:`_sonar_invalid_events` of every robot (``ranges`` (N, T, n_sonar), robot ``i`` valid for ``length[i]``
+    rows): the pairs' no-echo flags for the whole batch at once, the intervals only for the robots that have one."""
+    rmax = robot.sonar.range_max
+    pairs = robot.sonar.side_pairs()
+    out: list[list[Event]] = [[] for _ in range(ranges.shape[0])]
+    valid = np.arange(ranges.shape[1])[None, :] < np.asarray(length)[:, None]
+    for side, (a, b) in pairs.items():
+        lost = (ranges[:, :, a] >= rmax) & (ranges[:, :, b] >= rmax) & valid
+        for i in np.flatnonzero(lost.any(axis=1)):
+            L = int(length[i])
+            for t0, t1 in _intervals(lost[i, :L], t[:L], dt):
+                out[i].append(Event(t=t0, kind="sonar-invalid", detail=f"no echo on the {side} pair S{a}/S{b} until "
+                                    f"t = {t1:.1f} s", side=side, until=t1))
+    return out  # per robot by side, then by time: the order of _sonar_invalid_events
+
+
+def _batch_metrics(arrays: dict[str, np.ndarray], t: np.ndarray, loop: _Loop, robot: RobotProfile) -> list[RunMetrics]:
+    """:func:`~corridornav.sim.result.compute_metrics` of every robot, one call per group of equal length.
+
+    The reductions run along each robot's own rows of a (robots, L) block, so every robot's metrics are bit for
+    bit those of its single run (``tests/sim/test_runner.py`` checks it).
+    """
+    out: list[RunMetrics | None] = [None] * len(loop.length)
+    for L, idx in _by_length(loop.length):
+        rows = {k: arrays[k][idx, :L] for k in ("pose", "state", "u", "omega", "clearance", "ranges", "fresh")}
+        goal = [loop.goal_time[i] for i in idx]
+        for j, m in enumerate(compute_metrics_batch(t[:L], rows["pose"], rows["state"], rows["u"], rows["omega"],
+                                                    rows["clearance"], robot.track_width, loop.collided[idx], goal,
+                                                    rows["ranges"], rows["fresh"], robot.sonar.range_max)):
+            out[int(idx[j])] = m
+    return [m for m in out if m is not None]
+
+
 def _sonar_invalid_events(ranges: np.ndarray, t: np.ndarray, dt: float, robot: RobotProfile) -> list[Event]:
     """An event per interval in which both sonars of a side pair read no echo (``ranges`` (L, n_sonar))."""
     out = []
@@ -655,15 +713,10 @@ def _build_result(inp: _Inputs, loop: _Loop, rows: int, ctrl_name: str) -> Batch
     robot, dt = inp.robot, loop.dt
     t = np.arange(rows) * dt
     arrays = loop.trace.robot_major(rows, loop.length)
-    metrics = []
-    for i in range(inp.n):
-        L = int(loop.length[i])
-        loop.events[i].extend(_sonar_invalid_events(arrays["ranges"][i, :L], t[:L], dt, robot))
+    metrics = _batch_metrics(arrays, t, loop, robot)
+    for i, events in enumerate(_sonar_invalid_batch(arrays["ranges"], t, loop.length, dt, robot)):
+        loop.events[i].extend(events)
         loop.events[i].sort(key=lambda e: e.t)
-        metrics.append(compute_metrics(t[:L], arrays["pose"][i, :L], arrays["state"][i, :L], arrays["u"][i, :L],
-                                       arrays["omega"][i, :L], arrays["clearance"][i, :L], robot.track_width,
-                                       bool(loop.collided[i]), loop.goal_time[i], arrays["ranges"][i, :L],
-                                       arrays["fresh"][i, :L], robot.sonar.range_max))
     meta = {
         "scenario": inp.scenario.to_dict(),
         "scenario_source": inp.scenario.source,

@@ -69,3 +69,28 @@ def test_metrics_and_events_are_frozen_typed_records(pioneer, paper):
         Event(t=0.0, kind="boom", detail="")
     with pytest.raises(KeyError, match=r"BatchResult\.metric: expected one of collision"):
         simulate_batch("paper-corridor-clear", pioneer, paper, n=1, duration=0.5).metric("speed")
+
+
+@pytest.mark.parametrize("L", [1, 2, 7, 300])
+def test_batched_metrics_equal_the_single_run_metrics_bit_for_bit(L):
+    from corridornav.sim.result import compute_metrics, compute_metrics_batch
+
+    rng = np.random.default_rng(L)
+    G, m = 9, 16
+    t = 0.1 * np.arange(L)
+    pose = np.cumsum(rng.normal(0, 0.03, (G, L, 3)), axis=1)
+    state = rng.normal(0, 0.05, (G, L, 2))
+    state[:3, L // 2:] = 0.0  # settled runs
+    state[3, :] = 0.0  # inside the band throughout
+    u, w, clear = rng.uniform(0, 0.3, (G, L)), rng.normal(0, 0.5, (G, L)), rng.uniform(0.05, 1.0, (G, L))
+    ranges = rng.uniform(0.2, 5.0, (G, L, m))
+    ranges[rng.random((G, L, m)) < 0.2] = 5.0
+    fresh = rng.random((G, L, m)) < 0.3
+    fresh[4] = False  # no fresh reading at all
+    collided = rng.random(G) < 0.5
+    goal = [None if g % 2 else 0.1 * g for g in range(G)]
+    batch = compute_metrics_batch(t, pose, state, u, w, clear, 0.33, collided, goal, ranges, fresh, 5.0)
+    for g in range(G):
+        single = compute_metrics(t, pose[g], state[g], u[g], w[g], clear[g], 0.33, bool(collided[g]), goal[g], ranges[g],
+                                 fresh[g], 5.0)
+        assert batch[g] == single
