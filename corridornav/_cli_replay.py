@@ -8,6 +8,13 @@ from typing import Any
 
 __all__ = ["register"]
 
+#: = ``corridornav.sim.logs.RANGE_TOPIC`` / ``CLOUD_TOPIC`` / ``ODOM_TOPIC`` (tests/test_imports.py checks): importing
+#: ``corridornav.sim`` to build the parser would load the simulator and the controller stack (scipy.stats, numba) on
+#: every ``corridornav --help``.
+RANGE_TOPIC = "/sonar_{i}"
+CLOUD_TOPIC = "/RosAria/sonar"
+ODOM_TOPIC = "/RosAria/pose"
+
 
 def _state(text: str) -> tuple[float, float]:
     try:
@@ -58,8 +65,6 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     """Add the ``replay`` subcommand."""
-    from corridornav.sim.logs import CLOUD_TOPIC, ODOM_TOPIC, RANGE_TOPIC
-
     from ._cli_common import positive as _positive
 
     r = sub.add_parser("replay", help="run the deployed controller over a recorded log (CSV or ROS bag); exit 2 on a bad log")

@@ -55,12 +55,15 @@ def test_every_public_name_resolves():
 
 def test_constants_copied_to_keep_the_cli_light_match_their_source():
     from corridornav.design.tuning.shooting import OBJECTIVES
+    from corridornav.sim import logs
     from corridornav.verification.design_job import DEFAULT_CAMPAIGN
 
-    from corridornav import _cli_design, _cli_tune
+    from corridornav import _cli_design, _cli_replay, _cli_tune
 
     assert _cli_design.DEFAULT_CAMPAIGN == DEFAULT_CAMPAIGN
     assert _cli_tune.OBJECTIVES == OBJECTIVES
+    assert (_cli_replay.RANGE_TOPIC, _cli_replay.CLOUD_TOPIC, _cli_replay.ODOM_TOPIC) == (
+        logs.RANGE_TOPIC, logs.CLOUD_TOPIC, logs.ODOM_TOPIC)
 
 
 def test_a_submodule_import_does_not_shadow_the_lazy_name_it_shares():
