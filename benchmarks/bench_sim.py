@@ -3,6 +3,11 @@
     python benchmarks/bench_sim.py [--quick]
 
 Prints:
+0. the targets of issue 12 in one run: the estimated-state stack (the deployed ``Controller``) at N = 1,000 in
+   paper-corridor-clear in robot-steps/s beside the machine's limit as estimated here (measured scalar flop rate /
+   flops counted per robot-step) and their ratio; us per period at N = 1; ``corridornav simulate --scenario
+   paper-corridor`` after the JIT; the batch against a naive per-robot Python loop of single runs; IR-SIM's
+   single-robot step where ``ir-sim`` is installed (an optional peer, skipped with a message otherwise);
 1. full stack (16 sonars x 5 rays, firing schedule, specular limit, multipath, noise, odometry,
    plant with sub-steps and collision checks, TrueStateController): 1,000 robots in paper-corridor
    (and paper-corridor-clear), robot-steps per second and where the time goes;
@@ -136,6 +141,126 @@ def bench_full(quick: bool) -> None:
         print(f"   {name}: {t:.3f} s for {res.t[-1]:.1f} s simulated ({res.status}) (goal < 0.2 s)")
 
 
+def _flop_rate() -> float:
+    """Scalar float64 flops/s this machine sustains in compiled code on all numba threads (multiply-add chains)."""
+    from numba import njit, prange
+
+    @njit(parallel=True, cache=False)
+    def chains(n, m):  # pragma: no cover - compiled
+        out = np.empty(n)
+        for i in prange(n):
+            a0, a1, a2, a3 = 1.0 + i * 1e-9, 1.1, 1.2, 1.3
+            for _ in range(m):  # 4 independent chains x (1 mul + 1 add)
+                a0 = a0 * 0.999999 + 1e-7
+                a1 = a1 * 0.999999 + 1e-7
+                a2 = a2 * 0.999999 + 1e-7
+                a3 = a3 * 0.999999 + 1e-7
+            out[i] = a0 + a1 + a2 + a3
+        return out
+
+    n, m = 64, 200_000
+    chains(2, 10)
+    t, _ = _t(lambda: chains(n, m), repeat=3)
+    return n * m * 8 / t
+
+
+def _flops_per_robot_step(robot, scenario, n_sub: int) -> tuple[float, str]:
+    """Floating-point operations one robot-step needs, counted from the map and the firing schedule.
+
+    Ray cast: fired transducers per period x rays x (segments within reach x 11 + circles x 15) plus vertices x 8;
+    plant: sub-steps x 40 (unicycle, acceleration limits, encoders); controller: 600 (sonar states, Table 1,
+    2x2 filter, gate, avoidance, law). A model, not a measurement: it is what the arithmetic costs without
+    overheads.
+    """
+    from corridornav.sim.sonar import SonarModel, SonarOptions
+
+    sm = SonarModel(robot.sonar, SonarOptions(), robot.dt, n_sub)
+    fired = float(np.mean([len(sm.schedule(k)[0]) for k in range(64)]))
+    x0, y0 = scenario.start[:2]
+    segs = np.asarray(scenario.segments)
+    reach = robot.sonar.range_max + 0.5
+    d = np.hypot((segs[:, 0] + segs[:, 2]) / 2 - x0, (segs[:, 1] + segs[:, 3]) / 2 - y0)
+    n_seg = int(np.sum(d <= reach + np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]) / 2))
+    n_circ = len(scenario.circles)
+    rays = int(SonarOptions().n_rays)
+    cast = fired * (rays * (11 * n_seg + 15 * n_circ) + 8 * 2 * n_seg)
+    total = cast + 40 * n_sub + 600
+    return total, (f"{fired:.1f} transducers x {rays} rays x {n_seg} segments in reach + {n_circ} circles, "
+                   f"{n_sub} plant sub-steps, controller")
+
+
+def _naive_loop(scenario, robot, gains, seeds, starts, duration) -> tuple[float, int]:
+    """Single runs one after the other (what a user without the batch would write): seconds, robot-steps."""
+    from corridornav.sim import simulate
+
+    t0 = time.perf_counter()
+    steps = sum(len(simulate(scenario, robot, gains, seed=s, start_pose=p, duration=duration).t)
+                for s, p in zip(seeds, starts, strict=True))
+    return time.perf_counter() - t0, steps
+
+
+def _cli_after_jit() -> tuple[float, int]:
+    import contextlib
+
+    from corridornav.cli import main
+
+    argv = ["simulate", "--scenario", "paper-corridor"]
+    best, rc = math.inf, 0
+    for _ in range(3):  # the first call loads the JIT cache
+        with contextlib.redirect_stdout(io.StringIO()):
+            t0 = time.perf_counter()
+            rc = main(argv)
+            best = min(best, time.perf_counter() - t0) if _ else best
+    return best, rc
+
+
+def _irsim_step() -> str:
+    try:
+        import irsim  # noqa: F401
+    except ImportError:
+        return "IR-SIM: skipped (`pip install ir-sim` to compare; not installed here)"
+    return ("IR-SIM: installed, but its single-robot step is not timed by this benchmark yet (no world file of the "
+            "paper corridor for it)")
+
+
+def bench_targets(quick: bool) -> None:
+    from corridornav.analysis import load_gains
+    from corridornav.design import load_robot
+    from corridornav.sim import load_scenario, simulate, simulate_batch
+
+    g, r = load_gains("paper"), load_robot("pioneer-2dx")
+    sc = load_scenario("paper-corridor-clear")
+    N = 200 if quick else 1000
+    dur = 10.0 if quick else 20.0
+    rng = np.random.default_rng(1)
+    starts = np.column_stack([np.full(N, 0.6), rng.uniform(-0.3, 0.3, N), rng.uniform(-0.1, 0.1, N)])
+    simulate_batch(sc, r, g, n=80, duration=1.0)  # JIT / cache load, the parallel kernels too
+    t_b, b = _t(lambda: simulate_batch(sc, r, g, seeds=list(range(N)), start_poses=starts, duration=dur), repeat=2)
+    steps = int(np.sum(b.length))
+    rate = steps / t_b
+    flops, how = _flops_per_robot_step(r, sc, 10)
+    peak = _flop_rate()
+    limit = peak / flops
+    print(f"0. issue 12 targets (estimated-state stack: the deployed Controller, estimator + avoidance + law)")
+    print(f"   N = {N}, paper-corridor-clear, {dur:g} s (best of 2): {rate:,.0f} robot-steps/s (goal >= 500,000)")
+    print(f"   machine limit (estimate): {peak / 1e9:.1f} GFLOP/s scalar float64 on {os.cpu_count()} cores (measured) / "
+          f"{flops:,.0f} flops per robot-step ({how}) = {limit:,.0f} robot-steps/s; "
+          f"ratio {rate / limit:.0%} (goal >= 60 %)")
+    simulate(sc, r, g, duration=1.0)
+    t1, res = _t(lambda: simulate(sc, r, g, seed=0), repeat=3)
+    print(f"   N = 1: {t1 / len(res.t) * 1e6:.0f} us per period ({len(res.t)} periods in {t1:.3f} s, best of 3; "
+          f"goal <= 60 us)")
+    t_cli, rc = _cli_after_jit()
+    print(f"   `corridornav simulate --scenario paper-corridor` in-process after the JIT: {t_cli:.3f} s (exit {rc}; "
+          f"goal < 0.2 s)")
+    m = 5 if quick else 20
+    t_loop, steps_loop = _naive_loop(sc, r, g, list(range(m)), starts[:m], dur)
+    per_loop, per_batch = t_loop / steps_loop, t_b / steps
+    print(f"   naive per-robot Python loop of single runs ({m} robots): {1 / per_loop:,.0f} robot-steps/s -> "
+          f"the batch is {per_loop / per_batch:.0f}x faster per robot-step")
+    print(f"   {_irsim_step()}")
+
+
 def bench_raycast(quick: bool) -> None:
     from corridornav.design import load_robot
     from corridornav.sim import load_scenario
@@ -251,6 +376,7 @@ def bench_cli() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes (CI smoke run)")
+    ap.add_argument("--targets", action="store_true", help="only section 0 (the targets of issue 12)")
     a = ap.parse_args()
     import corridornav.sim  # noqa: F401  (sets OpenMP's passive wait policy before numba starts its threads)
     import numba
@@ -259,6 +385,9 @@ def main() -> None:
           f"load average {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores "
           "(other jobs on the machine slow the multi-threaded parts)")
     # the full stack first: python-control / scipy leave BLAS worker threads that compete for the 2 cores
+    bench_targets(a.quick)
+    if a.targets:
+        return
     bench_full(a.quick)
     bench_ideal(a.quick)
     bench_raycast(a.quick)

@@ -5,6 +5,8 @@ Each kernel is the twin of a numpy reference in the public modules, which stays 
 
 - :func:`predict_information2` - eq. (24) with closed-form 2x2 algebra
   (:func:`~corridornav.design.stack.information_filter.predict_information`);
+- :func:`state_from_info2` - ``x = Y^-1 y``, ``P = Y^-1`` (eqs. 22-23 inverted,
+  :func:`~corridornav.design.stack.information_filter.state_from_info`);
 - :func:`observation_information2` - eq. (26) read as ``I = R^-1`` with a component mask
   (:func:`~corridornav.design.stack.information_filter.observation_information`, ``H = I``);
 - :func:`fuzzy_factors` - Table 1's rule base, fuzzy-mean defuzzification
@@ -35,6 +37,7 @@ __all__ = [
     "odometry_noise_nb",
     "odometry_step_nb",
     "predict_information2",
+    "state_from_info2",
 ]
 
 
@@ -274,3 +277,19 @@ def law_commands(x_tilde, phi, k1, k2, a1, a2, k, u_d):  # pragma: no cover - co
         u[i] = ui
         w[i] = -(k1 / (a1 + abs(p))) * p - (k2 / (a2 + abs(x))) * x * ui * _law_sinc(p)
     return u, w
+
+
+@njit(cache=True)
+def state_from_info2(y, Y):  # pragma: no cover - compiled
+    """``(x, P) = (Y^-1 y, Y^-1)`` for ``N`` 2-state filters (closed-form inverse), shapes (N, 2), (N, 2, 2)."""
+    n = y.shape[0]
+    x = np.empty((n, 2))
+    P = np.empty((n, 2, 2))
+    for i in range(n):
+        a, b, c, d = Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1]
+        det = a * d - b * c
+        p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det
+        P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1] = p00, p01, p10, p11
+        x[i, 0] = p00 * y[i, 0] + p01 * y[i, 1]
+        x[i, 1] = p10 * y[i, 0] + p11 * y[i, 1]
+    return x, P

@@ -82,6 +82,15 @@ def info_from_state(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def state_from_info(y: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(x, P) = (Y^-1 y, Y^-1)``. Shapes (N, n) and (N, n, n)."""
+    y = np.asarray(y, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    if y.ndim == 2 and y.shape[1] == 2 and Y.shape == (y.shape[0], 2, 2):
+        return _kernels().state_from_info2(y, Y)  # type: ignore[no-any-return]
+    return _state_from_info_reference(y, Y)
+
+
+def _state_from_info_reference(y: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy form of :func:`state_from_info`: the compiled kernel's oracle."""
     P = _inv(Y)
     return _mv(P, y), P
 

@@ -14,9 +14,11 @@ from corridornav.design.stack.fuzzy import FuzzyCovariance
 from corridornav.design.stack.information_filter import (
     _observation_information_reference,
     _predict_information_reference,
+    _state_from_info_reference,
     info_from_state,
     observation_information,
     predict_information,
+    state_from_info,
 )
 from corridornav.design.stack.odometry import (
     odometry_jacobian,
@@ -50,6 +52,12 @@ def test_predict_information_equals_reference(rng, extended):
     got = predict_information(y, Y, F[0], Q[0], xp)
     ref = _predict_information_reference(y, Y, F[0], Q[0], xp)
     np.testing.assert_allclose(got[1], ref[1], **TOL)
+
+
+def test_state_from_info_equals_reference(rng):
+    y, Y = info_from_state(rng.standard_normal((300, 2)), _spd(rng, 300))
+    for a, b in zip(state_from_info(y, Y), _state_from_info_reference(y, Y), strict=True):
+        np.testing.assert_allclose(a, b, **TOL)
 
 
 def test_observation_information_equals_reference(rng):
