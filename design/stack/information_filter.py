@@ -85,7 +85,7 @@ def state_from_info(y: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarra
     y = np.asarray(y, dtype=float)
     Y = np.asarray(Y, dtype=float)
     if y.ndim == 2 and y.shape[1] == 2 and Y.shape == (y.shape[0], 2, 2):
-        return _kernels().state_from_info2(y, Y)  # type: ignore[no-any-return]
+        return _kernels().state_from_info2(y, Y)
     return _state_from_info_reference(y, Y)
 
 

@@ -92,7 +92,8 @@ def odometry_step(
         return odometry_step_reference(x_tilde, phi, u, omega, dt, scheme)
     from ._kernels import odometry_step_nb
 
-    return odometry_step_nb(*args, float(dt), scheme == "exact")
+    xv, pv, uv, wv = args
+    return odometry_step_nb(xv, pv, uv, wv, float(dt), scheme == "exact")
 
 
 def odometry_step_reference(
@@ -124,7 +125,8 @@ def odometry_jacobian(phi: np.ndarray, u: np.ndarray, omega: np.ndarray, dt: flo
         return odometry_jacobian_reference(phi, u, omega, dt, scheme)
     from ._kernels import odometry_jacobian_nb
 
-    return odometry_jacobian_nb(*args, float(dt), scheme == "exact")
+    pv, uv, wv = args
+    return odometry_jacobian_nb(pv, uv, wv, float(dt), scheme == "exact")
 
 
 def odometry_jacobian_reference(phi: np.ndarray, u: np.ndarray, omega: np.ndarray, dt: float,
