@@ -241,7 +241,7 @@ def bench_targets(quick: bool) -> None:
     flops, how = _flops_per_robot_step(r, sc, 10)
     peak = _flop_rate()
     limit = peak / flops
-    print(f"0. issue 12 targets (estimated-state stack: the deployed Controller, estimator + avoidance + law)")
+    print("0. issue 12 targets (estimated-state stack: the deployed Controller, estimator + avoidance + law)")
     print(f"   N = {N}, paper-corridor-clear, {dur:g} s (best of 2): {rate:,.0f} robot-steps/s (goal >= 500,000)")
     print(f"   machine limit (estimate): {peak / 1e9:.1f} GFLOP/s scalar float64 on {os.cpu_count()} cores (measured) / "
           f"{flops:,.0f} flops per robot-step ({how}) = {limit:,.0f} robot-steps/s; "
