@@ -168,49 +168,39 @@ def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_v
 
 @njit(cache=True, inline="always")
 def _cull_surfaces(cx, cy, lim, segs_all, circs_all):
-    """Segments and circles within ``lim`` of ``(cx, cy)`` (copies): what a ring can echo from in one period."""
-    ms = 0
-    for j in range(segs_all.shape[0]):
-        if seg_point_dist_nb(cx, cy, segs_all[j, 0], segs_all[j, 1], segs_all[j, 2], segs_all[j, 3]) <= lim:
-            ms += 1
-    segs = np.empty((ms, 4))
+    """Segments and circles within ``lim`` of ``(cx, cy)`` (copies, in map order): what a ring can echo from in one
+    period. One pass: each distance is computed once, into buffers of the map's size."""
+    segs = np.empty((segs_all.shape[0], 4))
     ms = 0
     for j in range(segs_all.shape[0]):
         if seg_point_dist_nb(cx, cy, segs_all[j, 0], segs_all[j, 1], segs_all[j, 2], segs_all[j, 3]) <= lim:
             segs[ms, :] = segs_all[j, :]
             ms += 1
-    mc = 0
-    for j in range(circs_all.shape[0]):
-        if math.hypot(circs_all[j, 0] - cx, circs_all[j, 1] - cy) - circs_all[j, 2] <= lim:
-            mc += 1
-    circs = np.empty((mc, 3))
+    circs = np.empty((circs_all.shape[0], 3))
     mc = 0
     for j in range(circs_all.shape[0]):
         if math.hypot(circs_all[j, 0] - cx, circs_all[j, 1] - cy) - circs_all[j, 2] <= lim:
             circs[mc, :] = circs_all[j, :]
             mc += 1
-    return segs, circs
+    return segs[:ms], circs[:mc]
 
 
 @njit(cache=True, inline="always")
 def _cull(cx, cy, lim, segs_all, circs_all, verts_all, vang_all, vcnt_all):
-    """Surfaces and vertices within ``lim`` of ``(cx, cy)`` (copies)."""
+    """Surfaces and vertices within ``lim`` of ``(cx, cy)`` (copies, in map order)."""
     segs, circs = _cull_surfaces(cx, cy, lim, segs_all, circs_all)
+    nv = verts_all.shape[0]
+    verts = np.empty((nv, 2))
+    vang = np.empty((nv, vang_all.shape[1]))
+    vcnt = np.empty(nv, dtype=np.int64)
     mv = 0
-    for j in range(verts_all.shape[0]):
-        if math.hypot(verts_all[j, 0] - cx, verts_all[j, 1] - cy) <= lim:
-            mv += 1
-    verts = np.empty((mv, 2))
-    vang = np.empty((mv, vang_all.shape[1]))
-    vcnt = np.empty(mv, dtype=np.int64)
-    mv = 0
-    for j in range(verts_all.shape[0]):
+    for j in range(nv):
         if math.hypot(verts_all[j, 0] - cx, verts_all[j, 1] - cy) <= lim:
             verts[mv, :] = verts_all[j, :]
             vang[mv, :] = vang_all[j, :]
             vcnt[mv] = vcnt_all[j]
             mv += 1
-    return segs, circs, verts, vang, vcnt
+    return segs, circs, verts[:mv], vang[:mv], vcnt[:mv]
 
 
 @njit(cache=True, inline="always")
