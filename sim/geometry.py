@@ -149,7 +149,20 @@ def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
     """
     _place_nb(x, y, th, foot, work)
     best = math.inf
+    # the segment nearest the origin first: its distance prunes most others (the minimum is the same in any order,
+    # and d0 - radius is a lower bound of a pruned segment's distance)
+    first = -1
+    d_first = math.inf
     for m in range(segs.shape[0]):
+        d0 = seg_point_dist_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3])
+        if d0 < d_first:
+            d_first = d0
+            first = m
+    if first >= 0:
+        best = _poly_seg_dist(work, segs[first, 0], segs[first, 1], segs[first, 2], segs[first, 3])
+    for m in range(segs.shape[0]):
+        if m == first:
+            continue
         d0 = seg_point_dist_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3])
         if d0 - radius >= best:
             continue
