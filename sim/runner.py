@@ -543,20 +543,21 @@ class _Loop:
             self._finish(self.pending, k, "collision")
             self.pending[:] = False
         bad = self.alive & ~(np.isfinite(u) & np.isfinite(w))
-        for i in np.flatnonzero(bad):
-            self.events[i].append(Event(t=tk, kind="diverged", detail=f"the controller returned a non-finite command "
-                                        f"(u = {u[i]!r}, omega = {w[i]!r}) at x_tilde = {xs[i, 0]:.4g} m, phi = "
-                                        f"{xs[i, 1]:.4g} rad"))
         if bad.any():
+            for i in np.flatnonzero(bad):
+                self.events[i].append(Event(t=tk, kind="diverged", detail=f"the controller returned a non-finite "
+                                            f"command (u = {u[i]!r}, omega = {w[i]!r}) at x_tilde = {xs[i, 0]:.4g} m, "
+                                            f"phi = {xs[i, 1]:.4g} rad"))
             self._finish(bad, k, "diverged")
         sc = self.inp.scenario
         if sc.goal is not None and self.inp.options.stop_at_goal:
             dist = np.hypot(self.plant[:, 0] - sc.goal[0], self.plant[:, 1] - sc.goal[1])
             reached = self.alive & (dist <= sc.goal_radius)
-            for i in np.flatnonzero(reached):
-                self.goal_time[i] = tk
-                self.events[i].append(Event(t=tk, kind="goal", detail=f"within {sc.goal_radius:g} m of the goal"))
-            self._finish(reached, k, "goal")
+            if reached.any():
+                for i in np.flatnonzero(reached):
+                    self.goal_time[i] = tk
+                    self.events[i].append(Event(t=tk, kind="goal", detail=f"within {sc.goal_radius:g} m of the goal"))
+                self._finish(reached, k, "goal")
         if k == self.K:
             self._finish(self.alive.copy(), k, "duration")
 
@@ -582,7 +583,7 @@ class _Loop:
         trans, sub = self.sonar.schedule(k)
         nd, ud = self.noise.period()
         gw = self.odo.ground_factors(np.concatenate([nd[:, :2], ud[:, :4]], axis=1))
-        cmdv = np.ascontiguousarray(np.column_stack([u, w]))
+        cmdv = np.column_stack([u, w])  # a new C-contiguous (N, 2) array
         pf = np.zeros((n, len(trans), 3))
         _kernels.plant_period(self.plant, cmdv, self.moving, gw, self.params, int(self.inp.options.n_sub), sub, self.segs,
                               self.circs, self.foot, pf, self.enc, self.cmin, self.hit, n_active=int(self.moving.sum()))
@@ -596,22 +597,24 @@ class _Loop:
             f0 = 4 + self.noise.f_max
             ue = np.ascontiguousarray(ud[live, f0:f0 + F]) if self.noise.physical else None
             true = self.sonar.true_ranges(sub_pf, trans, self.segs, self.circs, ue)
-            rd_all = np.zeros((n, F))
-            rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
-            rd_all = self._faulted(rd_all, trans, tk)
             if len(live) == n:
+                rd_all = self._faulted(self.sonar.readings(true, nd[:, 2:2 + F], ud[:, 4:4 + F]), trans, tk)
                 self.held[:, trans] = rd_all
                 self.fresh[:, trans] = True
             else:
+                rd_all = np.zeros((n, F))
+                rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
+                rd_all = self._faulted(rd_all, trans, tk)
                 self.held[np.ix_(live, trans)] = rd_all[live]
                 self.fresh[np.ix_(live, trans)] = True
         stopped = ~self.moving & ~self.hit & (self.length == k + 1)
         if stopped.any():
             self.trace.clearance[k, stopped] = self._clearance(stopped)
-        for i in np.flatnonzero(self.hit):
-            self.events[i].append(self._collision_event(int(i), tk + self.dt))
-        self.collided |= self.hit
-        self.pending |= self.hit
+        if self.hit.any():
+            for i in np.flatnonzero(self.hit):
+                self.events[i].append(self._collision_event(int(i), tk + self.dt))
+            self.collided |= self.hit
+            self.pending |= self.hit
 
     def _collision_event(self, i: int, t: float) -> Event:
         p = self.plant[i, :3]
