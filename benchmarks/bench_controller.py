@@ -6,6 +6,9 @@ Measures, in the same run:
 - a batch of N robots (default 1000): one vectorised ``Controller.step`` against the naive peer, a
   Python loop over N single-robot controllers doing the same work.
 
+- each compiled kernel of the stack (``design/stack/_kernels.py``) against the numpy reference it replaced, at
+  N = 1 and N = 1000 (the call overhead the kernels remove, and their cost on a batch).
+
 Prints microseconds per robot-step and the ratios. Usage::
 
     python benchmarks/bench_controller.py [--n 1000] [--steps 200]
@@ -49,13 +52,76 @@ def _time(fn, repeat: int = 3) -> float:
     return best
 
 
+def _per_call(fn, reps: int) -> float:
+    """Best of 5 of the mean time of ``reps`` calls, s."""
+    fn()
+    best = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / reps)
+    return best
+
+
+def _kernel_pairs(n: int, rng: np.random.Generator, robot, gains) -> dict:
+    """``{name: (kernel call, numpy reference call)}`` on random inputs of N robots."""
+    from corridornav.analysis.law import commands
+    from corridornav.design.stack import information_filter as inf
+    from corridornav.design.stack import odometry as od
+    from corridornav.design.stack.controller import Controller
+    from corridornav.design.stack.fuzzy import FuzzyCovariance
+
+    fz = FuzzyCovariance()
+    ctl = Controller(gains, robot)
+    A = rng.standard_normal((n, 2, 2))
+    S = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(2)
+    y, Y = inf.info_from_state(rng.standard_normal((n, 2)), S)
+    F, Q = np.eye(2) + 0.1 * rng.standard_normal((n, 2, 2)), 0.01 * S
+    x2, z, m = rng.standard_normal((n, 2)), rng.standard_normal((n, 2)), rng.random((n, 2)) < 0.7
+    phi, u, w = rng.uniform(-1, 1, n), rng.uniform(0, 0.5, n), rng.uniform(-1, 1, n)
+    x, d = x2[:, 0].copy(), 0.05 * phi
+    wheels = rng.uniform(0, 0.5, (n, 2))
+    return {
+        "predict_information (eq. 24)": (lambda: inf.predict_information(y, Y, F, Q, x2),
+                                         lambda: inf._predict_information_reference(y, Y, F, Q, x2)),
+        "observation_information (eq. 26)": (lambda: inf.observation_information(z, S, mask=m),
+                                             lambda: inf._observation_information_reference(z, S, mask=m)),
+        "state_from_info": (lambda: inf.state_from_info(y, Y), lambda: inf._state_from_info_reference(y, Y)),
+        "fuzzy Table 1": (lambda: fz(u, d), lambda: fz.reference(u, d)),
+        "odometry_step (eq. 20)": (lambda: od.odometry_step(x, phi, u, w, 0.1),
+                                   lambda: od.odometry_step_reference(x, phi, u, w, 0.1)),
+        "odometry_jacobian": (lambda: od.odometry_jacobian(phi, u, w, 0.1),
+                              lambda: od.odometry_jacobian_reference(phi, u, w, 0.1)),
+        "odometry_noise": (lambda: od.odometry_noise(phi, wheels, 0.1, robot),
+                           lambda: od.odometry_noise_reference(phi, wheels, 0.1, robot)),
+        "law (eqs. 3, 7, 9)": (lambda: ctl._law(x2), lambda: commands(x2[:, 0], x2[:, 1], gains)),
+    }
+
+
+def bench_kernels(robot, gains) -> None:
+    """Each compiled kernel against its numpy reference (the oracle the tests compare it with)."""
+    rng = np.random.default_rng(3)
+    print("compiled kernel vs numpy reference (us per call, best of 5):")
+    for n in (1, 1000):
+        reps = 2000 if n == 1 else 200
+        print(f"  N = {n}:")
+        for name, (kern, ref) in _kernel_pairs(n, rng, robot, gains).items():
+            tk, tr = _per_call(kern, reps), _per_call(ref, reps)
+            print(f"    {name:34s} kernel {tk * 1e6:8.2f}  numpy {tr * 1e6:8.2f}  -> {tr / tk:5.1f}x")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="robots in the batch")
     ap.add_argument("--steps", type=int, default=200, help="steps per timing")
     ap.add_argument("--loop-robots", type=int, default=100, help="robots timed in the naive loop (scaled to --n)")
+    ap.add_argument("--kernels", action="store_true", help="only the kernels against their numpy references")
     args = ap.parse_args(argv)
     gains, robot = load_gains("paper"), load_robot("pioneer-2dx")
+    bench_kernels(robot, gains)
+    if args.kernels:
+        return
     rng = np.random.default_rng(0)
 
     # --- single robot

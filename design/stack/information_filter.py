@@ -181,12 +181,14 @@ def predict_information(
     Shapes: ``y`` (N, n), ``Y``, ``F``, ``Q`` (N, n, n) (``F``, ``Q`` may be (n, n)).
     """
     N, n = y.shape
-    F = np.broadcast_to(np.asarray(F, dtype=float), (N, n, n))
-    Q = np.broadcast_to(np.asarray(Q, dtype=float), (N, n, n))
+    F = np.asarray(F, dtype=float)
+    Q = np.asarray(Q, dtype=float)
     if n == 2:  # closed-form 2x2 algebra, compiled
-        xp = np.zeros((N, 2)) if x_pred is None else np.asarray(x_pred, dtype=float).reshape(N, 2)
-        return _kernels().predict_information2(np.asarray(y, dtype=float), np.asarray(Y, dtype=float), F, Q, xp,
-                                               x_pred is not None)
+        F = F if F.shape == (N, 2, 2) else np.broadcast_to(F, (N, 2, 2))
+        Q = Q if Q.shape == (N, 2, 2) else np.broadcast_to(Q, (N, 2, 2))
+        yv = np.asarray(y, dtype=float)
+        xp = yv if x_pred is None else np.asarray(x_pred, dtype=float).reshape(N, 2)  # not read without x_pred
+        return _kernels().predict_information2(yv, np.asarray(Y, dtype=float), F, Q, xp, x_pred is not None)
     return _predict_information_reference(y, Y, F, Q, x_pred)
 
 
