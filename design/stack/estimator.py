@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
 from corridornav.analysis.law import wall_error
-from scipy.stats import chi2
 
 from ..robot import RobotProfile
 from .fuzzy import FuzzyCovariance
@@ -281,7 +281,8 @@ class Estimator:
             fuzzy = FuzzyCovariance.for_ring(spacing, robot.sonar.validity_angle)
         self.fuzzy = fuzzy
         st = self.settings
-        self._threshold = float(chi2.ppf(st.gate, 1)) if st.gate is not None else None
+        # chi-square(1) quantile: the square of the standard normal's (1 + p)/2 quantile (no scipy import on the robot)
+        self._threshold = NormalDist().inv_cdf((1.0 + float(st.gate)) / 2.0) ** 2 if st.gate is not None else None
         # A held reading is reused until refreshed: each use gets its variance times the number of
         # uses (its last refresh interval in periods; the ring's fire period before the first),
         # so the information it contributes in total is that of one reading.

@@ -185,3 +185,12 @@ def test_simulate_json_carries_estimator_errors(tmp_path):
     est = json.loads(out.read_text())["estimator"]
     assert set(est) >= {"rms_x_tilde", "rms_phi", "anees", "nees_in_95", "periods", "method"}
     assert 0 <= est["rms_x_tilde"] < 0.1 and est["periods"] in (40, 41) and 0 < est["anees"] < 50
+
+
+@pytest.mark.parametrize("p", [0.9, 0.99, 0.9999])
+def test_gate_threshold_is_the_chi_square_quantile(pioneer, p):
+    """The gate's threshold (no scipy on the robot) equals scipy's chi-square(1) quantile."""
+    from scipy.stats import chi2
+
+    est = Estimator(pioneer, settings=EstimatorSettings(gate=p))
+    assert est._threshold == pytest.approx(float(chi2.ppf(p, 1)), rel=1e-12)
