@@ -43,10 +43,13 @@ __all__ = ["DesignOutcome", "Progress", "check_output_dir", "run_design"]
 DEFAULT_CAMPAIGN = 300
 #: The largest campaign ``design`` accepts (memory grows linearly with the runs).
 MAX_CAMPAIGN = 5000
-#: The candidates ``design`` proposes: eq. (9)'s caution levels and the avoidance's d_max (m); see
-#: docs/tuning.md ("Candidates, then simulation in the loop").
-DESIGN_CAUTIONS = (0.0, 0.2)
-DESIGN_D_MAX = (1.0, 1.5)
+#: The candidates ``design`` proposes: eq. (9)'s caution levels (the smallest ``k`` as a fraction of ``u_d`` slowed
+#: at the wall clearance) and the avoidance's d_max (m). No ``caution = 0``: ``k = 0`` (no slow-down off the centre
+#: line, what the ideal-loop settling objective prefers) loses the wall-following corner in the deployed loop, and
+#: ``d_max = 1.5 m`` makes the walls ahead of the L-turn, the T-junction and the wall-following corner repel the
+#: robot early; see docs/tuning.md ("What keeps the speed in the deployed loop").
+DESIGN_CAUTIONS = (0.2, 0.4)
+DESIGN_D_MAX = (1.0,)
 
 
 class Progress:
@@ -210,20 +213,57 @@ def _document(rep: Report, paper_rep: Report, tuned: TuneResult, robot: RobotPro
     return doc
 
 
-def _choose(cands: list[Any], paper: Any, evaluator: SpecCampaign, seed: int,
-            target: float) -> tuple[Any, Selection | dict[str, Any]]:
-    """The candidate the campaign chooses, and the selection record.
+def _failing_claims(rep: Report) -> tuple[str, ...]:
+    """The required analytic claims of ``rep`` that do not hold, as short reasons (id, verdict, margin)."""
+    return tuple(f"{c.id} {'is undecided' if c.verdict == 'undecided' else 'fails'} (margin {c.margin:.3g})"
+                 for c in rep.claims if c.required and not c.holds)
 
-    :func:`select_design` returns the fastest-settling candidate that qualifies; when none does, the one with the
-    lowest collision bound (then the fastest) is kept so the report can show it, and the record carries the
-    diagnosis (which candidates failed where, what would relax it).
+
+@dataclass
+class _Screen:
+    """Verify a candidate's analytic claims before its campaign (:func:`select_design`'s ``screen``); the
+    reports are kept by the gain set's identity so the chosen candidate's report is not computed twice."""
+
+    robot: RobotProfile
+    width: float
+    envelope: tuple[float, float]
+    seed: int
+    note: Callable[[str], None]
+    reports: dict[int, tuple[Any, Report]] = field(default_factory=dict)
+
+    def report(self, gains: Any) -> Report:
+        if id(gains) not in self.reports:
+            self.note(f"verify {gains.name}")
+            rep = verify(gains, self.robot, corridor_width=self.width, envelope=self.envelope, seed=self.seed)
+            self.reports[id(gains)] = (gains, rep)  # keep gains alive so its id stays unique
+        return self.reports[id(gains)][1]
+
+    def __call__(self, gains: Any) -> tuple[str, ...]:
+        return _failing_claims(self.report(gains))
+
+
+def _choose(cands: list[Any], paper: Any, evaluator: SpecCampaign | None, screen: _Screen, seed: int,
+            target: float) -> tuple[Any, Selection | dict[str, Any] | None]:
+    """The candidate chosen, and the selection record.
+
+    Candidates are taken fastest first; each is verified (every analytic claim) before its campaign and dropped
+    when a required claim fails. :func:`select_design` returns the first verified candidate whose campaign
+    qualifies; when none does, the verified candidate with the lowest collision bound (then the fastest) is kept
+    so the report can show it (the fastest candidate when none verifies), and the record carries the diagnosis
+    (which candidates were dropped and why, which failed where in the campaign, what would relax it). Without a
+    campaign (``evaluator`` None) the fastest verified candidate is kept.
     """
+    if evaluator is None:
+        return next((c for c in cands if not screen(c.gains)), cands[0]), None
     try:
-        sel = select_design(cands, paper, evaluator, seed=seed, target=target)
+        sel = select_design(cands, paper, evaluator, seed=seed, target=target, screen=screen)
     except DesignInfeasibleError as exc:
-        bounds = [evaluator(c.gains, seed).upper_bound() for c in cands]
-        best = min(range(len(cands)), key=lambda i: (bounds[i], cands[i].settling))
-        return cands[best], {"qualified": False, "diagnosis": exc.summary, **exc.to_dict()}
+        tried = [c for c in cands if not screen(c.gains)]
+        if not tried:
+            return cands[0], {"qualified": False, "diagnosis": exc.summary, **exc.to_dict()}
+        bounds = [evaluator(c.gains, seed).upper_bound() for c in tried]  # cached: these ran their campaign
+        best = min(range(len(tried)), key=lambda i: (bounds[i], tried[i].settling))
+        return tried[best], {"qualified": False, "diagnosis": exc.summary, **exc.to_dict()}
     return next(c for c in cands if c.gains is sel.gains), sel
 
 
@@ -302,7 +342,7 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
     from corridornav.design import Controller
 
     Controller(load_gains("paper"), robot, mode="corridor")
-    prog = Progress(7 + (1 if campaign else 0), enabled=progress)
+    prog = Progress(7, enabled=progress)
     timing: dict[str, float] = {}
 
     def timed(name: str, fn: Callable[[], Any]) -> Any:
@@ -314,34 +354,37 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
 
     from corridornav.design.tuning.candidates import tune_candidates
 
-    cands = timed("tune candidates", lambda: tune_candidates(robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX,
+    cands = timed("tune candidates", lambda: tune_candidates(robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False,
                                                              objective=objective, progress=prog.note))
     paper = load_gains("paper")
-    camp = camp_p = None
-    selection: Selection | dict[str, Any] | None = None
-    chosen = cands[0]
+    width = task.corridor_width if task.corridor_width is not None else 2 * (task.wall_distance or 0.5)
+    law = cands[0].tune
+    env = (float(law.spec.x0), float(law.spec.phi0)) if law is not None else task.envelope(robot)  # the design's envelope
+    screen = _Screen(robot, width, env, seed, prog.note)
+    evaluator = None
     if campaign:
-        spec = campaign_spec_for(task, robot, runs=campaign, seed=seed)
-        evaluator = SpecCampaign(robot, spec, progress=prog.note)
-        results = timed(f"simulation campaign ({campaign} runs x {len(cands) + 1} gain sets)",
-                        lambda: evaluator.prefetch([paper] + [c.gains for c in cands], seed))
-        chosen, selection = _choose(cands, paper, evaluator, seed, target)
-        camp_p, camp = results[0], results[1 + next(i for i, c in enumerate(cands) if c is chosen)]
+        evaluator = SpecCampaign(robot, campaign_spec_for(task, robot, runs=campaign, seed=seed), progress=prog.note)
+    chosen, selection = timed(
+        f"verify candidates, then campaign ({campaign} runs each) until one qualifies" if campaign else "verify candidates",
+        lambda: _choose(cands, paper, evaluator, screen, seed, target))
+    camp = camp_p = None
+    if evaluator is not None:
+        camp_p = evaluator.prefetch([paper], seed)[0]
+        if evaluator.has(chosen.gains, seed):  # a candidate dropped before the campaign has none
+            camp = evaluator.prefetch([chosen.gains], seed)[0]
     tuned = replace(chosen.tune, gains=chosen.gains) if chosen.tune is not None else None
     if tuned is None:  # pragma: no cover - tune_candidates always records the law's design
         raise ConfigError("design: the chosen candidate carries no tuning record")
     gains = tuned.gains
-    width = task.corridor_width if task.corridor_width is not None else 2 * (task.wall_distance or 0.5)
-    env = (float(tuned.spec.x0), float(tuned.spec.phi0))  # the envelope the design was made for
-    rep = timed("verify designed gains", lambda: verify(gains, robot, corridor_width=width, envelope=env, seed=seed))
+    rep = screen.report(gains)  # verified before its campaign: reused
     paper_rep = timed("verify paper gains", lambda: verify(paper, robot, corridor_width=width, envelope=env, seed=seed))
     scen = timed("built-in scenarios (designed)", lambda: run_scenarios(gains, robot, seed=seed))
     scen_p = timed("built-in scenarios (paper)", lambda: run_scenarios(paper, robot, seed=seed))
-    if camp is not None and camp_p is not None:
-        rep = with_claim(rep, deployed_safety_claim(camp, target), camp)
+    if camp_p is not None:
         paper_rep = with_claim(paper_rep, deployed_safety_claim(camp_p, target), camp_p)
-    else:
-        rep = with_claim(rep, undecided_safety_claim(target))
+    rep = with_claim(rep, deployed_safety_claim(camp, target), camp) if camp is not None else with_claim(
+        rep, undecided_safety_claim(target))
+    if camp_p is None:
         paper_rep = with_claim(paper_rep, undecided_safety_claim(target))
     roa = timed("empirical region of attraction", lambda: empirical_roa(gains, rep.limits))
 

@@ -249,16 +249,20 @@ def _where(failures: Sequence[Failure]) -> str:
 def _relax_hints(verdicts: Sequence[CandidateVerdict], target: float, confidence: float) -> tuple[str, ...]:
     hints = []
     n_min = runs_needed(target, confidence)
-    if any(v.collisions == 0 and v.runs < n_min for v in verdicts):
+    if any(v.runs > 0 and v.collisions == 0 and v.runs < n_min for v in verdicts):
         hints.append(f"run at least {n_min} campaign runs (a collision-free campaign of fewer cannot show "
                      f"{100 * target:.3g} % at {100 * confidence:g} % confidence)")
-    phases = Counter(f.phase for v in verdicts for f in v.failures)
-    if phases.get("avoidance"):
+    if any(v.runs == 0 for v in verdicts):
+        hints.append("the candidates dropped before the campaign fail an analytic claim: see their reasons "
+                     "(corridornav verify on their gains names the margin)")
+    # the campaign's phases (RunRecord.phase) and the Failure vocabulary ("avoidance", "wall") both count
+    phases = Counter(f.phase.split(" (")[0] for v in verdicts for f in v.failures)
+    if phases.get("avoidance") or phases.get("obstacle pass"):
         hints.append("give the avoidance more room: a larger d_max or k_psi (the swerve bound, docs/tuning.md), "
                      "which needs turn rate the law must leave free")
-    if phases.get("wall"):
+    if phases.get("wall") or phases.get("corner"):
         hints.append("more heading authority or a lower speed at corners (the corner bound, docs/tuning.md)")
-    if phases.get("sonar fault"):
+    if any(f.phase.endswith("sonar fault") or f.phase.endswith("(sonar fault)") for v in verdicts for f in v.failures):
         hints.append("a slower u_d: the robot drifts for the length of the sonar fault")
     hints.append(f"raise the task's safety_target above {100 * target:.3g} %")
     return tuple(hints)
@@ -266,7 +270,8 @@ def _relax_hints(verdicts: Sequence[CandidateVerdict], target: float, confidence
 
 def select_design(candidates: Sequence[Any], paper: GainSet, evaluator: CampaignEvaluator, *,
                   seed: int = 0, target: float = DEFAULT_SAFETY_TARGET, confidence: float = 0.95,
-                  progress: Callable[[str], None] | None = None) -> Selection:
+                  progress: Callable[[str], None] | None = None,
+                  screen: Callable[[GainSet], Sequence[str]] | None = None) -> Selection:
     """The fastest-settling candidate that is safe and at least as successful as the paper's gains.
 
     Parameters
@@ -285,6 +290,11 @@ def select_design(candidates: Sequence[Any], paper: GainSet, evaluator: Campaign
         Level of the one-sided Clopper-Pearson bound.
     progress : callable, optional
         Called with a line of text before each campaign.
+    screen : callable, optional
+        ``screen(gains) -> reasons``: the analytic claims a candidate fails (empty when every required one holds),
+        e.g. the failing claims of :func:`corridornav.verification.verify.verify`. Called on each candidate, in
+        order, *before* its campaign; a candidate with reasons is not simulated (its verdict has no runs, bound 1)
+        and the diagnosis says why it was dropped.
 
     Returns
     -------
@@ -308,6 +318,12 @@ def select_design(candidates: Sequence[Any], paper: GainSet, evaluator: Campaign
     paper_v = _verdict("paper", math.nan, ref, target, None, confidence)
     verdicts = []
     for name, gains, settling in sorted(candidates, key=lambda c: c[2]):
+        dropped = tuple(screen(gains)) if screen is not None else ()
+        if dropped:  # an analytic claim fails: the campaign could not make it deployable
+            say(f"candidate {name}: dropped before the campaign ({'; '.join(dropped)})")
+            verdicts.append(CandidateVerdict(name, float(settling), 0, 0, 1.0, math.nan, False,
+                                             tuple(f"dropped before the campaign: {r}" for r in dropped)))
+            continue
         say(f"campaign: candidate {name} (settles in {settling:.3g} s)")
         v = _verdict(name, settling, evaluator(gains, seed), target, paper_v.success_rate, confidence)
         verdicts.append(v)
@@ -393,3 +409,7 @@ class SpecCampaign:
 
     def __call__(self, gains: GainSet, seed: int) -> _Evaluated:
         return _Evaluated(self.prefetch([gains], seed)[0])
+
+    def has(self, gains: GainSet, seed: int) -> bool:
+        """Whether the campaign of ``gains`` (this very object) on the draws of ``seed`` has been run."""
+        return (id(gains), seed) in self._done

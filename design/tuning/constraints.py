@@ -45,6 +45,8 @@ from ..robot import RobotProfile
 from ..task import Margins, Task
 
 __all__ = [
+    "A1_RANGE",
+    "A2_RANGE",
     "CONSTRAINT_NAMES",
     "GRID_GAP",
     "ConstraintValue",
@@ -67,6 +69,14 @@ __all__ = [
 #: rad/s kept free below the budget on the state grid of the tight turn-rate bound, for the gaps between grid
 #: points (the rigorous re-check decides; the tuner multiplies it by 4 and re-solves when the re-check refutes).
 GRID_GAP = 0.004
+
+#: Range of the saturation constants ``a1`` (rad) and ``a2`` (m) of eq. (7) that the design searches: the convex
+#: slices' log grids span it and the shooting problem keeps ``(a1, a2)`` inside it. Above the upper end the term
+#: ``k2 x/(a2 + |x|)`` is linear to within ``|x|/a2 < 5 %`` over the wall clearance (no saturation left, and
+#: ``k2`` grows with ``a2`` without bound: Ipopt then drives ``a2`` to whatever bound it has, e.g. 100), below the
+#: lower end the term is a relay at the sensor noise's scale.
+A1_RANGE = (0.05, 5.0)
+A2_RANGE = (0.05, 10.0)
 
 CONSTRAINT_NAMES = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity", "wall_contact", "sampled_data",
                     "no_chatter", "turn_authority", "caution", "noise_gain", "corner", "swerve")

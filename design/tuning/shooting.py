@@ -39,7 +39,7 @@ from corridornav.analysis import law
 from corridornav.analysis.backend import CASADI
 
 from .catalogue import CATALOGUE, CasadiForm
-from .constraints import GRID_GAP, DesignSpec, turn_rate_grid
+from .constraints import A1_RANGE, A2_RANGE, GRID_GAP, DesignSpec, turn_rate_grid
 
 __all__ = ["OBJECTIVES", "NLPResult", "ShootingProblem", "solve_nlp"]
 
@@ -198,8 +198,9 @@ class ShootingProblem:
         spec, N = self.spec, self.N
         big = 100.0
         k_lo = spec.task.caution * spec.u_d / spec.x_op * (1 + 1e-6) if spec.task.caution > 0 else 0.0  # caution
-        lbx = [1e-3, 1e-3, 1e-2, 1e-2, k_lo, ud_range[0], 0.05]
-        ubx = [big, big, big, big, big, ud_range[1], r_fix]
+        # (a1, a2) stay in the range the convex slices search (constraints.A1_RANGE, A2_RANGE: no a2 = 100)
+        lbx = [1e-3, 1e-3, A1_RANGE[0], A2_RANGE[0], k_lo, ud_range[0], 0.05]
+        ubx = [big, big, A1_RANGE[1], A2_RANGE[1], big, ud_range[1], r_fix]
         warm = warm or {"k1": 0.1, "k2": 0.5, "a1": 0.5, "a2": 1.0, "k": 0.0}
         x0w = [warm["k1"], warm["k2"], warm["a1"], warm["a2"], max(warm.get("k", 0.0), k_lo), warm.get("u_d", spec.u_d),
                r_fix]

@@ -42,7 +42,16 @@ from ..errors import DesignInfeasibleError
 from ..robot import RobotProfile
 from ..task import Task
 from .catalogue import CATALOGUE, entry
-from .constraints import GRID_GAP, ConstraintValue, DesignSpec, evaluate_constraints, resolve_spec, settling_time
+from .constraints import (
+    A1_RANGE,
+    A2_RANGE,
+    GRID_GAP,
+    ConstraintValue,
+    DesignSpec,
+    evaluate_constraints,
+    resolve_spec,
+    settling_time,
+)
 from .convex import ConvexSlices, SliceResult, elastic_diagnosis, sonar_level, turn_budget
 from .rounding import round_gains
 from .shooting import OBJECTIVES, NLPResult, ShootingProblem
@@ -66,8 +75,8 @@ def _not_required(task: Task) -> tuple[str, ...]:
     return ("omega_bound", "omega_bound_with_avoidance") if task.turn_rate_bound == "tight" else ()
 
 
-A1_GRID = np.geomspace(0.05, 5.0, 7)
-A2_GRID = np.geomspace(0.05, 10.0, 7)
+A1_GRID = np.geomspace(*A1_RANGE, 7)
+A2_GRID = np.geomspace(*A2_RANGE, 7)
 
 
 @dataclass(frozen=True)
