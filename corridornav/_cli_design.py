@@ -88,13 +88,23 @@ def _print_selection(outcome: Any, out: Any) -> None:
             sel.get("diagnosis"), dict) else {v["name"]: v for v in sel.get("candidates", [])}
     elif sel is not None:
         verdicts = {v.name: v.to_dict() for v in sel.verdicts}
-    out.write("\ncandidates (fastest-settling first; each runs the campaign on the same draws as the paper's gains):\n")
+    out.write("\ncandidates (fastest-settling first; each is verified, then runs the campaign on the same draws as the "
+              "paper's gains, until one qualifies):\n")
     for c in outcome.candidates:
         v = verdicts.get(c.name)
-        tail = "" if v is None else (f"  bound {100 * v['collision_bound_95']:.3g} %, success {100 * v['success_rate']:.1f} %"
-                                     + ("" if v["qualifies"] else f"  - {'; '.join(v['reasons'])}"))
+        if v is None:
+            tail = "  (not reached: a faster candidate qualified)" if sel is not None else ""
+        elif not v["runs"]:
+            tail = f"  - {'; '.join(v['reasons'])}"
+        else:
+            tail = (f"  bound {100 * v['collision_bound_95']:.3g} %, success {100 * v['success_rate']:.1f} %"
+                    + ("" if v["qualifies"] else f"  - {'; '.join(v['reasons'])}"))
         mark = "*" if c.gains is outcome.tune.gains or c.gains == outcome.tune.gains else " "
         out.write(f"  {mark} {c.name:<28} settles in {c.settling:6.1f} s{tail}\n")
+        if v is not None and v.get("failures"):
+            from corridornav.verification.selection import where_failed
+
+            out.write(f"      failed at: {where_failed(v['failures'], most=3)}\n")
     if isinstance(sel, dict) and not sel.get("qualified", True):
         out.write("  no candidate qualifies: the one with the lowest collision bound is reported (deployed_safety fails)\n")
 

@@ -354,8 +354,10 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
 
     from corridornav.design.tuning.candidates import tune_candidates
 
-    cands = timed("tune candidates", lambda: tune_candidates(robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False,
-                                                             objective=objective, progress=prog.note))
+    # every candidate, not only the Pareto front: each is verified, then campaigned, lazily and fastest first
+    cands = timed("tune candidates", lambda: tune_candidates(
+        robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False, objective=objective,
+        progress=prog.note))
     paper = load_gains("paper")
     width = task.corridor_width if task.corridor_width is not None else 2 * (task.wall_distance or 0.5)
     law = cands[0].tune

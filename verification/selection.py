@@ -43,6 +43,7 @@ __all__ = [
     "failure_of_run",
     "runs_needed",
     "select_design",
+    "where_failed",
 ]
 
 #: Per-run collision probability the deployed design must stay below, with 95 % confidence, when the task
@@ -240,10 +241,19 @@ def _verdict(name: str, settling: float, outcome: CampaignOutcome, target: float
                             float(outcome.success_rate), not reasons, tuple(reasons), _failures_of(outcome))
 
 
-def _where(failures: Sequence[Failure]) -> str:
-    """``"3 x obstacle 1 (avoidance) in paper-corridor, ..."``: the most frequent places first."""
-    cnt = Counter((f.map, f.obstacle or f.kind, f.phase) for f in failures)
-    return ", ".join(f"{n} x {what} ({phase}) in {m}" for (m, what, phase), n in cnt.most_common(4))
+def where_failed(failures: Sequence[Failure | Mapping[str, Any]], most: int = 4) -> str:
+    """``"3 x obstacle 1 (avoidance) in paper-corridor, ..."``: the ``most`` most frequent places first.
+
+    ``failures`` are :class:`Failure` objects or their :meth:`Failure.to_dict` form (as in a report's JSON).
+    """
+    fs = [f if isinstance(f, Failure) else Failure(map=str(f.get("map", "")), run=int(f.get("run", -1)),
+                                                   kind=str(f.get("kind", "collision")), obstacle=str(f.get("obstacle", "")),
+                                                   phase=str(f.get("phase", "other"))) for f in failures]
+    cnt = Counter((f.map, f.obstacle or f.kind, f.phase) for f in fs)
+    return ", ".join(f"{n} x {what} ({phase}) in {m}" for (m, what, phase), n in cnt.most_common(most))
+
+
+_where = where_failed
 
 
 def _relax_hints(verdicts: Sequence[CandidateVerdict], target: float, confidence: float) -> tuple[str, ...]:

@@ -15,6 +15,7 @@ from corridornav.verification.selection import (
     clopper_pearson_upper,
     runs_needed,
     select_design,
+    where_failed,
 )
 from scipy.stats import binomtest
 
@@ -116,3 +117,32 @@ def test_spec_campaign_adapter_counts_what_run_campaign_counts():
     assert len(out.failures) == len(ref.failures)
     assert out.upper_bound() == pytest.approx(clopper_pearson_upper(ref.n_failures, 6))
     assert ev(g, 3) is not None and len(ev._done) == 1  # the second call is served from the stored result
+
+
+def test_candidate_failing_an_analytic_claim_is_dropped_before_its_campaign():
+    fake = FakeCampaign({"paper": Outcome(300, 2, 0.9), "slow": Outcome(300, 0, 0.99)})
+    screened = []
+
+    def screen(g):
+        screened.append(g.name)
+        return ("certified_invariant_set fails (margin 0)",) if g.name == "fast" else ()
+
+    sel = select_design(_cands(("fast", 10.0), ("slow", 30.0)), load_gains("paper"), fake, screen=screen)
+    assert sel.chosen.name == "slow" and screened == ["fast", "slow"]
+    assert [n for n, _ in fake.calls] == ["paper", "slow"]  # "fast" never ran its campaign
+    dropped = sel.verdicts[0]
+    assert dropped.name == "fast" and dropped.runs == 0 and dropped.bound == 1.0 and not dropped.qualifies
+    assert dropped.reasons == ("dropped before the campaign: certified_invariant_set fails (margin 0)",)
+
+
+def test_every_candidate_dropped_says_why_and_how_to_relax():
+    fake = FakeCampaign({"paper": Outcome(300, 2, 0.9)})
+    with pytest.raises(DesignInfeasibleError, match=r"a \(10 s\): dropped before the campaign: corner_bound fails") as ei:
+        select_design(_cands(("a", 10.0)), load_gains("paper"), fake, screen=lambda g: ("corner_bound fails",))
+    assert any("analytic claim" in r for r in ei.value.relax)
+    assert not any("campaign runs" in r for r in ei.value.relax)  # 0 runs is not "too few runs"
+
+
+def test_where_failed_reads_failures_and_their_json_form():
+    f = Failure("l-turn (l-turn~1)", 3, "collision", "footprint touched wall[2]", "corner", 20.0)
+    assert where_failed([f, f.to_dict()]) == "2 x footprint touched wall[2] (corner) in l-turn (l-turn~1)"
