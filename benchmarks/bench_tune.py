@@ -1,24 +1,28 @@
 """The tuner against scipy COBYLA and a random search on the full design problem, judged by the same campaign.
 
-Run: ``python benchmarks/bench_tune.py [--runs 300] [--budget 120] [--seed 0]``
+Run: ``python benchmarks/bench_tune.py [--runs 300] [--budget 120] [--seed 0] [--maps a,b,...]``
 
 The full problem (pioneer-2dx, the paper's corridor, ``corner_bound = true``, ``turn_rate_bound = "tight"``):
 variables ``k1, k2, a1, a2, k`` of the law and the avoidance's ``k_psi`` (with ``gamma = k_psi/10``, the paper's
 shape) and ``d_max``; every named constraint of ``design/tuning/constraints.py`` (with ``corner`` and ``swerve``,
 the turn rate by the interval-rigorous tight sup of the law plus the avoidance's rigorous max); objective the
-settling time from the envelope's worst state (sampled nonlinear loop). Then every method's design runs the same
-campaign (``verification/selection.py: LegacyCampaign``, one seed: common random numbers) and, for the tuner,
-``select_design`` picks among its candidates.
+settling time from the envelope's worst state (sampled nonlinear loop). Then every method's design is verified
+(every analytic claim, :func:`corridornav.verification.verify.verify`) and runs the same campaign
+(:func:`corridornav.verification.campaign.campaign_spec_for` of the task through
+``verification/selection.py: SpecCampaign``, one seed: common random numbers, the deployed stack) and, for the
+tuner, ``select_design`` picks among its candidates exactly as ``corridornav design`` does.
 
-- ``tuner``: ``tune_candidates`` (convex slices + CasADi per caution, avoidance into the budget left) then
-  ``select_design``;
+- ``tuner``: ``tune_candidates`` with ``corridornav design``'s cautions and ``d_max`` (convex slices + CasADi at the
+  smallest caution, ``k`` raised for the others, avoidance into the budget left) then ``select_design`` with every
+  candidate verified before its campaign;
 - ``COBYLA``: scipy.optimize.minimize(method="COBYLA") on the settling time with every constraint's margin as an
   inequality, from the paper's gains, ``--budget`` evaluations;
 - ``random``: ``--budget`` log-uniform samples of the box (seeded ``numpy.random.Generator``), the feasible one
   that settles fastest.
 
-Prints, per method: settling time, whether every constraint holds, campaign collisions / runs, the one-sided 95 %
-Clopper-Pearson bound, success against the paper's on the same draws, and the seconds taken (design, campaign).
+Prints, per method: settling time (and the paper's over it), whether every constraint and every required analytic
+claim holds, campaign failures / runs, the one-sided 95 % Clopper-Pearson bound, success against the paper's on
+the same draws, and the seconds taken (design, campaign), with the tuner's design time over each peer's.
 """
 
 from __future__ import annotations
@@ -35,7 +39,10 @@ from corridornav.design import load_robot
 from corridornav.design.task import load_task
 from corridornav.design.tuning.candidates import tune_candidates
 from corridornav.design.tuning.constraints import evaluate_constraints, resolve_spec, settling_time
-from corridornav.verification.selection import LegacyCampaign, select_design
+from corridornav.verification.campaign import campaign_spec_for
+from corridornav.verification.design_job import DESIGN_CAUTIONS, DESIGN_D_MAX
+from corridornav.verification.selection import SpecCampaign, select_design
+from corridornav.verification.verify import verify
 
 NAMES = ("k1", "k2", "a1", "a2", "k", "k_psi", "d_max")
 LO = np.array([0.01, 0.01, 0.01, 0.01, 0.0, 0.2, 0.5])
@@ -105,14 +112,43 @@ def random_search(prob, budget, seed):
     return best, best_t, best is not None
 
 
-def campaign_row(name, g, settle, feasible, secs, ev, seed, paper_success):
+def analytic_failures(g, robot, task):
+    """The required analytic claims ``g`` fails (what ``corridornav design`` checks before a campaign)."""
+    x0, phi0 = task.envelope(robot)
+    rep = verify(g, robot, corridor_width=task.corridor_width, envelope=(x0, phi0))
+    return [c.id for c in rep.claims if c.required and not c.holds]
+
+
+def campaign_row(name, g, settle, feasible, secs, ev, seed, paper, robot, task):
+    """One method's line; returns its design seconds and settling time."""
+    bad = analytic_failures(g, robot, task)
     t0 = time.perf_counter()
     o = ev(g, seed)
     tc = time.perf_counter() - t0
-    ok = o.upper_bound() <= 0.01 and o.success_rate >= paper_success
-    print(f"{name:8s} settling {settle:6.1f} s  constraints {'hold' if feasible else 'FAIL'}  collisions "
-          f"{o.n_collisions:3d}/{o.n_runs}  bound {100 * o.upper_bound():5.2f} %  success {100 * o.success_rate:5.1f} % "
-          f"(paper {100 * paper_success:.1f} %)  qualifies {ok}  design {secs:6.1f} s  campaign {tc:5.1f} s", flush=True)
+    ok = o.upper_bound() <= task.safety_target and o.success_rate >= paper["success"] and feasible and not bad
+    print(f"{name:8s} settling {settle:6.1f} s (paper/this {paper['settling'] / settle:4.2f}x)  constraints "
+          f"{'hold' if feasible else 'FAIL'}  analytic claims {'hold' if not bad else 'FAIL ' + ','.join(bad)}  "
+          f"failures {o.n_collisions:3d}/{o.n_runs}  bound {100 * o.upper_bound():5.2f} %  success "
+          f"{100 * o.success_rate:5.1f} % (paper {100 * paper['success']:.1f} %)  qualifies {ok}  design {secs:6.1f} s  "
+          f"campaign {tc:5.1f} s", flush=True)
+    return secs, settle
+
+
+def _tuner(robot, task, paper_gains, ev, seed):
+    t0 = time.perf_counter()
+    cands = tune_candidates(robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False)
+
+    def screen(g):
+        return tuple(analytic_failures(g, robot, task))
+
+    try:
+        sel = select_design(cands, paper_gains, ev, seed=seed, target=task.safety_target, screen=screen)
+        print(f"tuner: select_design chose {sel.chosen.name} after {len(sel.verdicts)} candidate(s)")
+        chosen = next(c for c in cands if c.name == sel.chosen.name)
+    except Exception as exc:  # the diagnosis is the result
+        print(f"tuner: no candidate qualifies: {exc}")
+        chosen = cands[-1] if len(cands) > 1 else cands[0]
+    return chosen, time.perf_counter() - t0  # the selection's campaigns are counted in the design time
 
 
 def main() -> None:
@@ -120,31 +156,25 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=300)
     ap.add_argument("--budget", type=int, default=120)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--maps", default=None, help="comma-separated campaign maps (default: the task's campaign maps)")
     args = ap.parse_args()
     robot = load_robot("pioneer-2dx")
     task = load_task("paper-corridor").replace(turn_authority=0.0, corner_bound=True, turn_rate_bound="tight")
-    ev = LegacyCampaign(robot, args.runs, task.envelope(robot))
-    paper = load_gains("paper")
-    ref = ev(paper, args.seed)
-    print(f"paper    settling   56.2 s  collisions {ref.n_collisions:3d}/{ref.n_runs}  bound {100 * ref.upper_bound():5.2f} %  "
-          f"success {100 * ref.success_rate:5.1f} %", flush=True)
-
-    t0 = time.perf_counter()
-    cands = tune_candidates(robot, task)
-    t_design = time.perf_counter() - t0
-    try:
-        sel = select_design(cands, paper, ev, seed=args.seed)
-        print(f"tuner: select_design chose {sel.chosen.name} after {len(sel.verdicts)} campaign(s)")
-        chosen = next(c for c in cands if c.name == sel.chosen.name)
-    except Exception as exc:  # the diagnosis is the result
-        print(f"tuner: no candidate qualifies: {exc}")
-        chosen = cands[0]
-    campaign_row("tuner", chosen.gains, chosen.settling, chosen.holds, t_design, ev, args.seed, ref.success_rate)
-
+    kw = {} if args.maps is None else {"maps": tuple(args.maps.split(","))}
+    ev = SpecCampaign(robot, campaign_spec_for(task, robot, runs=args.runs, seed=args.seed, **kw))
+    paper_gains = load_gains("paper")
+    ref = ev(paper_gains, args.seed)
     prob = FullProblem(robot, task)
+    paper = {"settling": prob.settling(paper_gains), "success": ref.success_rate}
+    print(f"paper    settling {paper['settling']:6.1f} s  failures {ref.n_collisions:3d}/{ref.n_runs}  bound "
+          f"{100 * ref.upper_bound():5.2f} %  success {100 * ref.success_rate:5.1f} %", flush=True)
+
+    chosen, t_design = _tuner(robot, task, paper_gains, ev, args.seed)
+    rows = {"tuner": campaign_row("tuner", chosen.gains, chosen.settling, chosen.holds, t_design, ev, args.seed, paper,
+                                  robot, task)}
     t0 = time.perf_counter()
     g, ts, feas = cobyla(prob, args.budget)
-    campaign_row("COBYLA", g, ts, feas, time.perf_counter() - t0, ev, args.seed, ref.success_rate)
+    rows["COBYLA"] = campaign_row("COBYLA", g, ts, feas, time.perf_counter() - t0, ev, args.seed, paper, robot, task)
     print(f"         ({prob.evaluations} constraint evaluations)")
 
     prob = FullProblem(robot, task)
@@ -153,7 +183,11 @@ def main() -> None:
     if g is None:
         print(f"random   no feasible sample in {args.budget} ({time.perf_counter() - t0:.1f} s)")
     else:
-        campaign_row("random", g, ts, feas, time.perf_counter() - t0, ev, args.seed, ref.success_rate)
+        rows["random"] = campaign_row("random", g, ts, feas, time.perf_counter() - t0, ev, args.seed, paper, robot, task)
+    for name, (secs, settle) in rows.items():
+        if name != "tuner":
+            print(f"tuner against {name}: settling {settle / rows['tuner'][1]:.2f}x faster, design time "
+                  f"{rows['tuner'][0] / secs:.2f}x of its")
 
 
 if __name__ == "__main__":

@@ -341,7 +341,15 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
     # The simulation evidence needs the deployable controller on this robot: check before any work.
     from corridornav.design import Controller
 
-    Controller(load_gains("paper"), robot, mode="corridor")
+    try:
+        Controller(load_gains("paper"), robot, mode="corridor")
+    except (ValueError, ConfigError) as exc:  # a limit of the robot for this task, not bad input: exit 1, said why
+        raise DesignInfeasibleError(
+            f"robot {robot.name!r} cannot run the deployed stack (sonar/odometry estimator of eqs. 16-18), so no "
+            f"campaign can show deployed_safety: {exc}", ("side_sonar_pair",),
+            ("a robot profile with a side-looking sonar pair on each side (corridor mode)",
+             "corridornav tune and corridornav verify work without it; corridornav simulate --controller true runs "
+             "the law on the true state"), {"robot": robot.name}) from None
     prog = Progress(7, enabled=progress)
     timing: dict[str, float] = {}
 

@@ -36,9 +36,9 @@ from ..task import Task
 from .constraints import ConstraintValue, DesignSpec, evaluate_constraints
 from .deployment import swerve_encounter
 from .rounding import round_gains
-from .tuner import TuneResult, tune_gains
+from .tuner import TuneResult, _not_required, _recheck, _settling_record, tune_gains
 
-__all__ = ["Candidate", "fit_avoidance", "pareto_front", "tune_candidates"]
+__all__ = ["Candidate", "fit_avoidance", "pareto_front", "raise_caution", "tune_candidates"]
 
 
 @dataclass(frozen=True)
@@ -148,6 +148,57 @@ def _candidate(res: TuneResult, d_max: float, name: str, caution: float) -> Cand
     return cand if cand.holds else None
 
 
+def raise_caution(res: TuneResult, caution: float, seed: int = 0) -> TuneResult | None:
+    """The law of ``res`` with eq. (9)'s ``k`` raised to the smallest value a larger ``caution`` allows.
+
+    ``k = caution u_d / x_op`` (rounded up), ``(k1, k2, a1, a2)`` unchanged: every named constraint is evaluated
+    again under the task with that caution and the rigorous re-check of the tuner runs on the new constants
+    (``k`` enters the tight turn-rate sup, the certified region and forward motion); the settling times are
+    simulated again. The nonlinear design at the larger caution is local (Ipopt from a convex slice) and can land
+    far from this point: pioneer-2dx, paper corridor, caution 0.4 tuned directly settles in 35.2 s, the caution-0.2
+    law with ``k`` raised to caution 0.4 in 28.1 s, with every constraint holding (docs/tuning.md).
+
+    Parameters
+    ----------
+    res : TuneResult
+        A design at a smaller caution.
+    caution : float
+        The larger caution (fraction of ``u_d`` slowed at the wall clearance).
+    seed : int
+        Seed of the re-check's random cross-checks and of the settling perturbations.
+
+    Returns
+    -------
+    TuneResult or None
+        None when a named constraint or a required claim fails with the larger ``k``.
+    """
+    spec = replace(res.spec, task=res.spec.task.replace(caution=float(caution)))
+    k_min = float(caution) * spec.u_d / spec.x_op
+    g = res.gains.replace(k=max(float(res.gains.k), k_min * (1 + 1e-6)))
+    g, cons, _digits = round_gains(g, lambda gg: evaluate_constraints(gg, spec))
+    if not all(c.holds for c in cons.values()):
+        return None
+    try:
+        claims = _recheck(g, spec, seed)
+    except DesignInfeasibleError:
+        return None
+    settle = _settling_record(g, spec, float(res.settling.get("warm_start", math.nan)), seed)
+    prov = dict(res.gains.provenance)
+    prov.update({
+        "task": spec.task.to_dict(),
+        "caution_raised_from": {"caution": res.spec.task.caution, "k": float(res.gains.k)},
+        "active_constraints": [n for n, c in cons.items() if c.active],
+        "constraints": {n: c.to_dict() for n, c in cons.items()},
+        "settling_s": {**dict(prov.get("settling_s", {})), "tuned_worst": max(settle["tuned"]),
+                       "tuned_perturbed_1pct_max": settle["tuned_perturbed_1pct"]["max"]},
+        "recheck": {c.id: {"holds": bool(c.holds), "method": c.method, "required": c.id not in _not_required(spec.task),
+                           "margin": float(c.margin) if c.margin is not None and math.isfinite(c.margin) else str(c.margin)}
+                    for c in claims},
+    })
+    return replace(res, gains=g.replace(provenance=prov), spec=spec, constraints=dict(cons), claims=claims,
+                   settling=settle)
+
+
 def pareto_front(cands: Sequence[Candidate]) -> list[Candidate]:
     """The candidates no other one beats in both settling time (lower) and margin (higher), fastest first."""
     front = [c for c in cands
@@ -156,9 +207,32 @@ def pareto_front(cands: Sequence[Candidate]) -> list[Candidate]:
     return sorted(front, key=lambda c: c.settling)
 
 
-def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: Sequence[float] = (0.45, 0.2, 0.0),
-                    d_maxes: Sequence[float] = (1.0, 1.5), pareto: bool = True, objective: str = "settling",
-                    progress: Callable[[str], None] | None = None) -> list[Candidate]:
+def _laws(robot: RobotProfile, base: Task, cautions: Sequence[float], ladder: bool, objective: str,
+          say: Callable[[str], None]) -> tuple[list[tuple[float, TuneResult]], DesignInfeasibleError | None]:
+    """The law designs, one per caution: tuned at each caution, or (``ladder``) tuned at the smallest and
+    :func:`raise_caution` for the others (falling back to tuning where raising ``k`` breaks a constraint)."""
+    out: list[tuple[float, TuneResult]] = []
+    last: DesignInfeasibleError | None = None
+    first: TuneResult | None = None
+    for c in sorted(float(x) for x in cautions):
+        res = raise_caution(first, c) if ladder and first is not None else None
+        if res is None:
+            say(f"design: caution {c:g}")
+            try:
+                res = tune_gains(robot, base.replace(caution=c), objective=objective, name=f"tuned-{robot.name}")
+            except DesignInfeasibleError as exc:
+                last = exc
+                continue
+        else:
+            say(f"design: caution {c:g} (k raised on the caution-{first.spec.task.caution:g} law)" if first else "")
+        first = first or res
+        out.append((c, res))
+    return out, last
+
+
+def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: Sequence[float] = (0.4, 0.2),
+                    d_maxes: Sequence[float] = (1.0,), pareto: bool = True, objective: str = "settling",
+                    ladder: bool = True, progress: Callable[[str], None] | None = None) -> list[Candidate]:
     """Propose re-checked candidates for the campaign (see the module docstring).
 
     Parameters
@@ -175,6 +249,10 @@ def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: 
         Return only the Pareto front (default) or every candidate that passed.
     objective : str
         What the law's design minimises (:func:`corridornav.design.tuning.tuner.tune_gains`).
+    ladder : bool
+        Design the law once, at the smallest caution, and raise its ``k`` for the larger ones
+        (:func:`raise_caution`; a caution where that breaks a constraint is tuned directly). False: tune every
+        caution directly.
     progress : callable, optional
         Called with a line of text per design.
 
@@ -193,15 +271,9 @@ def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: 
     base = (load_task("paper-corridor") if task is None else task).replace(
         turn_authority=0.0, corner_bound=True, turn_rate_bound="tight")
     say = progress or (lambda _s: None)
+    laws, last = _laws(robot, base, cautions, ladder, objective, say)
     out: list[Candidate] = []
-    last: DesignInfeasibleError | None = None
-    for c in cautions:
-        say(f"design: caution {c:g}")
-        try:
-            res = tune_gains(robot, base.replace(caution=float(c)), objective=objective, name=f"tuned-{robot.name}")
-        except DesignInfeasibleError as exc:
-            last = exc
-            continue
+    for c, res in laws:
         for d in d_maxes:
             if d > robot.sonar.range_max:
                 continue
@@ -217,4 +289,3 @@ def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: 
             raise last
         raise DesignInfeasibleError("no candidate passed its re-check", ("turn_rate",), (), {})
     return pareto_front(out) if pareto else sorted(out, key=lambda c: c.settling)
-

@@ -70,13 +70,16 @@ __all__ = [
 #: points (the rigorous re-check decides; the tuner multiplies it by 4 and re-solves when the re-check refutes).
 GRID_GAP = 0.004
 
-#: Range of the saturation constants ``a1`` (rad) and ``a2`` (m) of eq. (7) that the design searches: the convex
-#: slices' log grids span it and the shooting problem keeps ``(a1, a2)`` inside it. Above the upper end the term
-#: ``k2 x/(a2 + |x|)`` is linear to within ``|x|/a2 < 5 %`` over the wall clearance (no saturation left, and
-#: ``k2`` grows with ``a2`` without bound: Ipopt then drives ``a2`` to whatever bound it has, e.g. 100), below the
-#: lower end the term is a relay at the sensor noise's scale.
+#: Range of the saturation constants ``a1`` (rad) and ``a2`` (m) of eq. (7) in the nonlinear (CasADi) design; the
+#: convex slices' log grids (``tuner.A1_GRID``, ``A2_GRID``) span ``a1`` in the same range and ``a2`` up to 10 m.
+#: Without an upper bound Ipopt drives ``a2`` to whatever bound it has (it used to return ``a2 = 100``): the
+#: settling objective prefers the lateral term ``k2 x/(a2 + |x|)`` linear. The upper end is the paper's
+#: ``a2 = 2`` m, where the term still saturates inside the corridor (``x_op/(a2 + x_op) = 0.17`` at the 0.41 m
+#: wall clearance); above it the design settles no faster (pioneer-2dx, caution 0.2: 20.6 s at ``a2 = 10`` against
+#: 20.8 s at ``a2 = 2``) but its sampled invariant set can no longer be certified (the interval enclosure of ``V``
+#: cancels ``|x| - a2 log(1 + |x|/a2)``; claim ``certified_invariant_set``). See docs/tuning.md.
 A1_RANGE = (0.05, 5.0)
-A2_RANGE = (0.05, 10.0)
+A2_RANGE = (0.05, 2.0)
 
 CONSTRAINT_NAMES = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity", "wall_contact", "sampled_data",
                     "no_chatter", "turn_authority", "caution", "noise_gain", "corner", "swerve")

@@ -198,7 +198,7 @@ class ShootingProblem:
         spec, N = self.spec, self.N
         big = 100.0
         k_lo = spec.task.caution * spec.u_d / spec.x_op * (1 + 1e-6) if spec.task.caution > 0 else 0.0  # caution
-        # (a1, a2) stay in the range the convex slices search (constraints.A1_RANGE, A2_RANGE: no a2 = 100)
+        # (a1, a2) inside constraints.A1_RANGE, A2_RANGE (unbounded, Ipopt drove a2 to 100: see A2_RANGE)
         lbx = [1e-3, 1e-3, A1_RANGE[0], A2_RANGE[0], k_lo, ud_range[0], 0.05]
         ubx = [big, big, A1_RANGE[1], A2_RANGE[1], big, ud_range[1], r_fix]
         warm = warm or {"k1": 0.1, "k2": 0.5, "a1": 0.5, "a2": 1.0, "k": 0.0}

@@ -76,7 +76,7 @@ def _not_required(task: Task) -> tuple[str, ...]:
 
 
 A1_GRID = np.geomspace(*A1_RANGE, 7)
-A2_GRID = np.geomspace(*A2_RANGE, 7)
+A2_GRID = np.geomspace(A2_RANGE[0], 10.0, 7)
 
 
 @dataclass(frozen=True)

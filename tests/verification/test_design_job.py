@@ -106,5 +106,7 @@ def test_design_infeasible_exit_1_no_files(tmp_path):
 
 def test_design_robot_without_side_pairs_fails_early(tmp_path):
     r = run("design", "--robot", "amigobot", "--out", str(tmp_path / "o"), "--quiet")
-    assert r.returncode == 2 and "side-looking pair" in r.stderr and "Traceback" not in r.stderr
+    # a limit of the robot, not bad input: exit 1 with the limiting constraint named, before any work
+    assert r.returncode == 1 and "side-looking pair" in r.stderr and "Traceback" not in r.stderr
+    assert "infeasible" in r.stderr and "side_sonar_pair" in r.stderr
     assert not (tmp_path / "o").exists()
