@@ -249,7 +249,8 @@ def where_failed(failures: Sequence[Failure | Mapping[str, Any]], most: int = 4)
     fs = [f if isinstance(f, Failure) else Failure(map=str(f.get("map", "")), run=int(f.get("run", -1)),
                                                    kind=str(f.get("kind", "collision")), obstacle=str(f.get("obstacle", "")),
                                                    phase=str(f.get("phase", "other"))) for f in failures]
-    cnt = Counter((f.map, f.obstacle or f.kind, f.phase) for f in fs)
+    # grouped by the surface touched, not by where on it ("footprint touched wall[18] at (x, y) m, heading ...")
+    cnt = Counter((f.map, (f.obstacle or f.kind).split(" at (")[0], f.phase) for f in fs)
     return ", ".join(f"{n} x {what} ({phase}) in {m}" for (m, what, phase), n in cnt.most_common(most))
 
 

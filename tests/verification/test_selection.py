@@ -144,5 +144,8 @@ def test_every_candidate_dropped_says_why_and_how_to_relax():
 
 
 def test_where_failed_reads_failures_and_their_json_form():
-    f = Failure("l-turn (l-turn~1)", 3, "collision", "footprint touched wall[2]", "corner", 20.0)
-    assert where_failed([f, f.to_dict()]) == "2 x footprint touched wall[2] (corner) in l-turn (l-turn~1)"
+    f = Failure("l-turn (l-turn~1)", 3, "collision", "footprint touched wall[2] at (1.0, 2.0) m, heading 3 deg", "corner")
+    g = replace(f, run=4, obstacle="footprint touched wall[2] at (1.5, 2.0) m, heading 9 deg")
+    h = replace(f, run=5, obstacle="footprint touched polygon[0] at (4.0, 0.1) m, heading 0 deg", phase="obstacle pass")
+    assert where_failed([f, g.to_dict(), h]) == ("2 x footprint touched wall[2] (corner) in l-turn (l-turn~1), "
+                                                 "1 x footprint touched polygon[0] (obstacle pass) in l-turn (l-turn~1)")

@@ -129,3 +129,24 @@ def test_tune_candidates_fill_the_turn_budget_and_pass_their_checks():
         assert c.settling < paper_settle / 2
         for key in ("k1", "k2", "a1", "a2", "k", "k_psi", "gamma"):
             assert len(repr(float(getattr(c.gains, key))).replace("0.", "").lstrip("0")) <= 9  # no float noise
+
+
+@pytest.mark.slow
+def test_caution_ladder_raises_k_on_one_law_and_rechecks():
+    from corridornav.design.tuning.candidates import raise_caution, tune_candidates
+    from corridornav.design.tuning.constraints import A2_RANGE
+
+    lo, hi = tune_candidates(ROBOT, cautions=(0.4, 0.2), d_maxes=(1.0,), pareto=False)  # fastest first
+    assert (lo.settings["caution"], hi.settings["caution"]) == (0.2, 0.4)
+    for key in ("k1", "k2", "a1", "a2"):  # one law, only k of eq. (9) raised
+        assert getattr(lo.gains, key) == getattr(hi.gains, key)
+    spec = hi.tune.spec
+    k_min = 0.4 * spec.u_d / spec.x_op
+    assert k_min <= hi.gains.k <= k_min * (1 + 1e-3) and hi.gains.k > lo.gains.k
+    assert hi.constraints["caution"].holds and hi.constraints["caution"].margin < 1e-3
+    assert lo.holds and hi.holds and hi.settling > lo.settling  # a slower robot off the centre line settles later
+    assert lo.gains.a2 <= A2_RANGE[1] + 1e-12  # the shooting design stays in the range it searches
+    assert hi.gains.provenance["caution_raised_from"]["caution"] == 0.2
+    assert hi.tune.spec.task.caution == 0.4 and hi.tune.settling["tuned"] == [hi.settling]
+    # forward motion (k x_op <= (1 - m) u_d) refuses a caution of 0.99: no candidate, not a silent clip
+    assert raise_caution(lo.tune, 0.99) is None
