@@ -137,9 +137,14 @@ def campaign_row(name, g, settle, feasible, secs, ev, seed, paper, robot, task):
 def _tuner(robot, task, paper_gains, ev, seed):
     t0 = time.perf_counter()
     cands = tune_candidates(robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False)
+    t_tune = time.perf_counter() - t0
 
-    def screen(g):
-        return tuple(analytic_failures(g, robot, task))
+    seen = {}
+
+    def screen(g):  # verified once per candidate (select_design and the fallback below both ask)
+        if id(g) not in seen:
+            seen[id(g)] = tuple(analytic_failures(g, robot, task))
+        return seen[id(g)]
 
     try:
         sel = select_design(cands, paper_gains, ev, seed=seed, target=task.safety_target, screen=screen)
@@ -147,8 +152,12 @@ def _tuner(robot, task, paper_gains, ev, seed):
         chosen = next(c for c in cands if c.name == sel.chosen.name)
     except Exception as exc:  # the diagnosis is the result
         print(f"tuner: no candidate qualifies: {exc}")
-        chosen = cands[-1] if len(cands) > 1 else cands[0]
-    return chosen, time.perf_counter() - t0  # the selection's campaigns are counted in the design time
+        # as corridornav design: the verified candidate with the lowest bound (its campaign is cached), else the fastest
+        tried = [c for c in cands if not screen(c.gains)] or cands
+        chosen = min(tried, key=lambda c: (ev(c.gains, seed).upper_bound(), c.settling))
+    print(f"tuner: tune_candidates {t_tune:.1f} s, then verification and campaigns of the candidates "
+          f"{time.perf_counter() - t0 - t_tune:.1f} s")
+    return chosen, t_tune  # the design time, like the peers' (their verification and campaign are timed apart)
 
 
 def main() -> None:
