@@ -123,7 +123,7 @@ class CampaignEvaluator(Protocol):
 
 @dataclass(frozen=True)
 class Outcome:
-    """A plain :class:`CampaignOutcome` (what :class:`LegacyCampaign` returns; also handy in tests).
+    """A plain :class:`CampaignOutcome` (handy in tests and for evaluators other than :class:`SpecCampaign`).
 
     Attributes
     ----------

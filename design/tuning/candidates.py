@@ -3,8 +3,9 @@
 :func:`tune_candidates` designs the law (:func:`~corridornav.design.tuning.tuner.tune_gains`, convex slices then
 CasADi shooting) under the derived deployment constraints (``corner_bound``: the corner bound in place of the
 calibrated ``turn_authority``; ``turn_rate_bound = "tight"``) for a few values of the task's ``caution`` (the
-smallest ``k`` of eq. 9: the one requirement that is still a choice, see docs/tuning.md), then designs the
-avoidance constants of eqs. (11)-(15) into the turn-rate budget the law leaves:
+smallest ``k`` of eq. 9: the one requirement that is still a choice, see docs/tuning.md; by default the law is
+designed once, at the smallest caution, and :func:`raise_caution` raises its ``k`` for the others), then designs
+the avoidance constants of eqs. (11)-(15) into the turn-rate budget the law leaves:
 
 - the law's tight ``sup |omega|`` is enclosed rigorously; the avoidance gets the rest,
   ``omega_max - margin - sup |omega|`` (the tight ``sup |omega + omega_p|`` is exactly the sum of the two,
@@ -17,7 +18,8 @@ avoidance constants of eqs. (11)-(15) into the turn-rate budget the law leaves:
   rounded constants.
 
 The candidates not dominated in (settling time, swerve margin: path to spare in the nominal encounter) are returned, fastest
-first; :func:`corridornav.verification.selection.select_design` then decides among them with the campaign.
+first (``pareto=False``: all of them, what ``corridornav design`` uses);
+:func:`corridornav.verification.selection.select_design` then decides among them with the campaign.
 """
 
 from __future__ import annotations
