@@ -150,8 +150,8 @@ CASES = [
         t, CORRIDOR_WALLS + "[goal]\nx = 50.0\ny = 0.0\n")], 2, "scenario.goal: expected a point inside the map"),
     ("amigobot-simulate", lambda t: ["simulate", "--robot", "amigobot"], 2,
      "simulate --robot: RobotProfile.sonar: expected a side-looking pair"),
-    ("amigobot-design", lambda t: ["design", "--robot", "amigobot", "--out", str(t / "o")], 2,
-     "RobotProfile.sonar: expected a side-looking pair"),
+    # design --robot amigobot is not bad input but a limit of the robot: exit 1 naming side_sonar_pair, before any
+    # work (tests/verification/test_design_job.py::test_design_robot_without_side_pairs_fails_early)
 ]
 
 
