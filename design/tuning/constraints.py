@@ -45,6 +45,8 @@ from ..robot import RobotProfile
 from ..task import Margins, Task
 
 __all__ = [
+    "A1_RANGE",
+    "A2_RANGE",
     "CONSTRAINT_NAMES",
     "GRID_GAP",
     "ConstraintValue",
@@ -67,6 +69,17 @@ __all__ = [
 #: rad/s kept free below the budget on the state grid of the tight turn-rate bound, for the gaps between grid
 #: points (the rigorous re-check decides; the tuner multiplies it by 4 and re-solves when the re-check refutes).
 GRID_GAP = 0.004
+
+#: Range of the saturation constants ``a1`` (rad) and ``a2`` (m) of eq. (7) in the nonlinear (CasADi) design; the
+#: convex slices' log grids (``tuner.A1_GRID``, ``A2_GRID``) span ``a1`` in the same range and ``a2`` up to 10 m.
+#: Without an upper bound Ipopt drives ``a2`` to whatever bound it has (it used to return ``a2 = 100``): the
+#: settling objective prefers the lateral term ``k2 x/(a2 + |x|)`` linear. The upper end is the paper's
+#: ``a2 = 2`` m, where the term still saturates inside the corridor (``x_op/(a2 + x_op) = 0.17`` at the 0.41 m
+#: wall clearance); above it the design settles no faster (pioneer-2dx, caution 0.2: 20.6 s at ``a2 = 10`` against
+#: 20.8 s at ``a2 = 2``) but its sampled invariant set can no longer be certified (the interval enclosure of ``V``
+#: cancels ``|x| - a2 log(1 + |x|/a2)``; claim ``certified_invariant_set``). See docs/tuning.md.
+A1_RANGE = (0.05, 5.0)
+A2_RANGE = (0.05, 2.0)
 
 CONSTRAINT_NAMES = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity", "wall_contact", "sampled_data",
                     "no_chatter", "turn_authority", "caution", "noise_gain", "corner", "swerve")
