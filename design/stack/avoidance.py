@@ -153,6 +153,12 @@ class AvoidanceSettings:
         (``omega`` of eq. 7 and ``omega_p`` stay) rather than drive into it. ``None``: off
         (the paper's ``u cos(psi)`` alone). Slowing only lowers ``u``: the bound ``|omega| <
         k1 + k2 u_d`` and the Lyapunov argument (``u >= 0``) are untouched.
+    stuck_time : float, s
+        ``free-space``: held by the governor (speed factor below 0.25) this long (default 1.5 s) before
+        a face, the side is set once to the tie-break's (toward the centre line, or away from the
+        followed wall: where the corridor has room) and kept for the episode. Turning on the spot
+        before a face, the gaps change with the heading (a surface beside the robot enters and leaves
+        the window), and the blocked-side flip turned the robot back and forth until the run's end.
     """
 
     policy: str = "free-space"
@@ -171,6 +177,7 @@ class AvoidanceSettings:
     same_target: float = 0.15
     slow_range: float | None = 0.5
     stop_range: float = 0.05
+    stuck_time: float = 1.5
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -180,8 +187,8 @@ class AvoidanceSettings:
         if not (0 < self.sector <= math.pi):
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
         units = (("lane_margin", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"),
-                 ("memory_time", "s"), ("memory_range", "m"), ("pass_margin", "m"), ("same_target", "m"), ("flip", "1"),
-                 ("relatch", "1"), ("tie", "1"), ("decide", "1"))
+                 ("memory_time", "s"), ("memory_range", "m"), ("pass_margin", "m"), ("same_target", "m"),
+                 ("stuck_time", "s"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1"))
         for name, unit in units:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -320,6 +327,8 @@ class Avoidance:
         m = self.ring.n
         self.x_a = np.zeros(n)
         self.side = np.zeros(n)
+        self._stuck = np.zeros(n)  # s held by the governor in this episode
+        self._committed = np.zeros(n, dtype=bool)  # the side was fixed after being stuck
         self._mx = np.zeros((n, m))
         self._my = np.zeros((n, m))
         self._mem = np.zeros((n, m), dtype=bool)
@@ -465,12 +474,20 @@ class Avoidance:
         fits = 2.0 * self._lane
         blocked = (self.side != 0) & (g_cur < fits) & (g_oth >= fits) & (g_oth > g_cur + h) & episode & front_any
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
+        # held by the governor before a face for stuck_time: the gaps beside it are not seen (specular faces,
+        # surfaces beside the robot entering and leaving the window as it turns), so the side goes toward the
+        # corridor's room (the tie-break: the centre line, or away from the followed wall) and stays
+        self._stuck = np.where(episode & (speed < 0.25), self._stuck + dt, 0.0)
+        newly = (self._stuck >= st.stuck_time) & ~self._committed
+        side = np.where(self._committed, self.side, np.where(newly, tie, side))
+        self._committed |= newly
         if force is not None:
             fz = np.broadcast_to(np.asarray(force, dtype=float), (n,))
             side = np.where(episode & (fz != 0), np.sign(fz), side)
         # released once nothing is remembered and the swerve has died down
         done = ~episode & (self.x_a <= st.relatch * g.a / g.K)
         self.side = np.where(done, 0.0, side)
+        self._committed &= ~done
         return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr, "speed": speed}
 
     def _forces_and_gaps(self, rows: np.ndarray, r: np.ndarray, obst: np.ndarray, f: np.ndarray, seen: np.ndarray, dt: float,
