@@ -335,3 +335,25 @@ def test_speed_governor_slows_to_a_stop_before_an_obstacle_ahead(paper, pioneer)
     r = np.full((1, ring.n), ring.range_max)
     r[0, front] = 0.3
     assert float(off.step(r, np.zeros(1), 0.1)["speed"][0]) == 1.0
+
+
+def test_stuck_before_a_face_commits_to_the_corridors_room(paper, pioneer):
+    """Held by the governor before a face for stuck_time: the side goes once toward the centre line and stays."""
+    ring = pioneer.sonar
+    front = [i for i in range(ring.n) if abs(ring.poses[i, 2]) < np.radians(11)]
+    left_diag = int(np.argmin(np.abs(ring.poses[:, 2] - np.radians(50))))
+    av = Avoidance(paper, ring, lane=0.35, front=0.21, half_width=0.2125)
+    av.reset(1)
+    r = np.full((1, ring.n), ring.range_max)
+    r[0, front] = 0.17  # a face within stop_range: the governor holds the robot
+    x_tilde = np.array([-0.4])  # right of the centre line: the room is on the left
+    sides = []
+    for k in range(30):
+        rk = r.copy()
+        if k % 2:  # a surface on the left comes and goes (a pillar beside a turning robot)
+            rk[0, left_diag] = 0.35
+        out = av.step(rk, x_tilde, 0.1, bounds=np.array([[1.6, 0.8]]))
+        assert out["speed"][0] == 0.0
+        sides.append(float(np.sign(out["psi"][0])))
+    t_commit = int(np.ceil(AvoidanceSettings().stuck_time / 0.1))
+    assert all(s == 1.0 for s in sides[t_commit:])
