@@ -380,7 +380,7 @@ class Avoidance:
                     lo[:, a] = np.where(clear, np.maximum(lo[:, a], np.minimum(bk + v, beta[a])), lo[:, a])
         empty = lo > hi
         lo, hi = np.where(empty, amin, lo), np.where(empty, amax, hi)
-        b = total / count
+        mean_bearing = total / count
         px, py = ring.poses[:, 0], ring.poses[:, 1]
         # ey over the bearing interval [lo, hi] (|interval| < pi): its extremes are at the ends or at +-pi/2
         ys = np.stack([py + rr * np.sin(lo), py + rr * np.sin(hi)])
@@ -388,7 +388,7 @@ class Avoidance:
         down = (lo < -np.pi / 2) & (hi > -np.pi / 2)
         ey_lo = np.where(down, py - rr, ys.min(axis=0))
         ey_hi = np.where(up, py + rr, ys.max(axis=0))
-        return px + rr * np.cos(b), py + rr * np.sin(b), echo, ey_lo, ey_hi
+        return px + rr * np.cos(mean_bearing), py + rr * np.sin(mean_bearing), echo, ey_lo, ey_hi
 
     def step(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float, prefer: float | np.ndarray | None = None,
              motion: tuple[np.ndarray, np.ndarray] | None = None, force: np.ndarray | None = None,
@@ -525,7 +525,7 @@ class Avoidance:
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
         gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
-        return (f_t, f_r, gl, gr, virt.any(axis=1), near.any(axis=1), ob.any(axis=1),
+        return (f_t, f_r, gl, gr, np.asarray(virt.any(axis=1)), np.asarray(near.any(axis=1)), np.asarray(ob.any(axis=1)),
                 self._governor(px, py, ob, extent))
 
     def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray, extent: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
