@@ -130,7 +130,10 @@ def test_ctrl_c_in_a_real_process_keeps_the_partial_result(tmp_path):
     out = tmp_path / "sig"
     cmd = [sys.executable, "-m", "corridornav", "campaign", "--maps", "paper-corridor-clear", "--duration", "20",
            "--runs", "400", "--chunk", "4", "--out", str(out)]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tempfile.gettempdir())
+    # a pytest-xdist worker may run with SIGINT ignored, which a child inherits (Python then installs no
+    # KeyboardInterrupt handler): start the child with the default disposition
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tempfile.gettempdir(),
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert p.stderr is not None
         deadline = time.monotonic() + 120

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -151,7 +152,9 @@ def test_in_process_imports_no_dask():
             "run_campaigns([load_gains('paper')], load_robot('pioneer-2dx'), CampaignSpec(maps=('paper-corridor-clear',), "
             "runs=2, variants=1, duration=1.0)); print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('dask', 'distributed')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    # outside the checkout: its corridornav/ directory would shadow a non-editable install (as in CI)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True,
+                         cwd=tempfile.gettempdir())
     assert out.stdout.strip() == "[]"
 
 
