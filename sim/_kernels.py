@@ -120,16 +120,7 @@ def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_v
     nr = offsets.shape[0]
     if F == 0:
         return
-    # Spatial culling: every echo path (bounce included) stays within range_max of its transducer,
-    # so only surfaces within range_max + the ring's reach + the period's travel of the robot matter.
-    reach = 0.0
-    for f in range(F):
-        reach = max(reach, math.hypot(tr_pose[f, 0], tr_pose[f, 1]))
-    cx = poses[i, 0, 0]
-    cy = poses[i, 0, 1]
-    lim = range_max + reach + 0.2
-    for f in range(F):
-        lim = max(lim, range_max + reach + math.hypot(poses[i, f, 0] - cx, poses[i, f, 1] - cy))
+    cx, cy, lim = _cull_disc(i, poses, tr_pose, range_max)
     segs, circs = _cull_surfaces(cx, cy, lim, segs_all, circs_all)
     for f in range(F):
         x = poses[i, f, 0]
@@ -164,6 +155,24 @@ def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_v
                 if kind2 >= 0 and -(mx * rx + my * ry) >= cos_valid:
                     best = t1 + t2
         out[i, f] = best
+
+
+@njit(cache=True, inline="always")
+def _cull_disc(i, poses, tr_pose, range_max):
+    """Centre and radius of the disc outside which no surface can echo for robot ``i`` this period.
+
+    Every echo path (bounce included) stays within ``range_max`` of its transducer, so only surfaces within
+    ``range_max`` + the ring's reach + the period's travel of the robot matter.
+    """
+    reach = 0.0
+    for f in range(tr_pose.shape[0]):
+        reach = max(reach, math.hypot(tr_pose[f, 0], tr_pose[f, 1]))
+    cx = poses[i, 0, 0]
+    cy = poses[i, 0, 1]
+    lim = range_max + reach + 0.2
+    for f in range(tr_pose.shape[0]):
+        lim = max(lim, range_max + reach + math.hypot(poses[i, f, 0] - cx, poses[i, f, 1] - cy))
+    return cx, cy, lim
 
 
 @njit(cache=True, inline="always")
@@ -246,14 +255,7 @@ def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, 
     edge_range = prm[5]
     edge_full = prm[6]
     edge_p = prm[7]
-    reach = 0.0
-    for f in range(F):
-        reach = max(reach, math.hypot(tr_pose[f, 0], tr_pose[f, 1]))
-    cx = poses[i, 0, 0]
-    cy = poses[i, 0, 1]
-    lim = range_max + reach + 0.2
-    for f in range(F):
-        lim = max(lim, range_max + reach + math.hypot(poses[i, f, 0] - cx, poses[i, f, 1] - cy))
+    cx, cy, lim = _cull_disc(i, poses, tr_pose, range_max)
     segs, circs, verts, vang, vcnt = _cull(cx, cy, lim, segs_all, circs_all, verts_all, vang_all, vcnt_all)
     for f in range(F):
         c = math.cos(poses[i, f, 2])

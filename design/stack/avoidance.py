@@ -315,6 +315,17 @@ class Avoidance:
         sep = np.abs(np.angle(np.exp(1j * (beta[:, None] - beta[None, :]))))
         self._neighbours = [(j, k) for j in range(ring.n) for k in range(j + 1, ring.n)
                             if 0 < sep[j, k] < 2 * ring.validity_angle]
+        # the same as a table: transducer a's neighbours b in the pairs' order (padded; ``_nb_has`` marks the real
+        # ones), b's bearing unwrapped about a's axis, and whether b lies on a's counter-clockwise side
+        lists: list[list[int]] = [[] for _ in range(ring.n)]
+        for j, k in self._neighbours:
+            lists[j].append(k)
+            lists[k].append(j)
+        depth = max([len(x) for x in lists] + [1])
+        self._nb = np.array([x + [0] * (depth - len(x)) for x in lists], dtype=int)
+        self._nb_has = np.array([[d < len(x) for d in range(depth)] for x in lists])
+        self._nb_bearing = beta[:, None] + np.angle(np.exp(1j * (beta[self._nb] - beta[:, None])))
+        self._nb_up = self._nb_bearing > beta[:, None]
         radius = np.hypot(ring.poses[:, 0], ring.poses[:, 1])
         self._radius = float(np.mean(radius))
         self.rear = float(np.max(radius)) if rear is None else float(rear)
@@ -358,26 +369,25 @@ class Avoidance:
         count = np.ones(r.shape)
         lo, hi = total - v, total + v
         amin, amax = total.copy(), total.copy()
-        for j, k in self._neighbours:
-            agree = echo[:, j] & echo[:, k] & (np.abs(rr[:, j] - rr[:, k]) <= self.settings.same_target)
-            for a, b in ((j, k), (k, j)):
-                bk = beta[a] + np.angle(np.exp(1j * (beta[b] - beta[a])))  # unwrapped about a's axis
-                total[:, a] += np.where(agree, bk, 0.0)
-                count[:, a] += agree
-                lo[:, a] = np.where(agree, np.maximum(lo[:, a], bk - v), lo[:, a])
-                hi[:, a] = np.where(agree, np.minimum(hi[:, a], bk + v), hi[:, a])
-                amin[:, a] = np.where(agree, np.minimum(amin[:, a], bk), amin[:, a])
-                amax[:, a] = np.where(agree, np.maximum(amax[:, a], bk), amax[:, a])
+        nb, has, bk, up = self._nb, self._nb_has, self._nb_bearing, self._nb_up
+        tol = self.settings.same_target
+        echo_nb, rr_nb = echo[:, nb], rr[:, nb]  # (N, n_sonar, D): each transducer's neighbours
+        agree = has & echo[:, :, None] & echo_nb & (np.abs(rr[:, :, None] - rr_nb) <= tol)
         # a neighbour that reads nothing as near sees no target where its cone overlaps (a cylinder, the target
         # that echoes off the axis, echoes in every cone that holds its centre's direction): not there
-        for j, k in self._neighbours:
-            for a, b in ((j, k), (k, j)):
-                clear = echo[:, a] & ~(echo[:, b] & (rr[:, b] <= rr[:, a] + self.settings.same_target))
-                bk = beta[a] + np.angle(np.exp(1j * (beta[b] - beta[a])))
-                if bk > beta[a]:
-                    hi[:, a] = np.where(clear, np.minimum(hi[:, a], np.maximum(bk - v, beta[a])), hi[:, a])
-                else:
-                    lo[:, a] = np.where(clear, np.maximum(lo[:, a], np.minimum(bk + v, beta[a])), lo[:, a])
+        clear = has & echo[:, :, None] & ~(echo_nb & (rr_nb <= rr[:, :, None] + tol))
+        for d in range(nb.shape[1]):  # the neighbours in the pairs' order: the sums are those of one pair at a time
+            ag = agree[:, :, d]
+            total += np.where(ag, bk[:, d], 0.0)
+            count += ag
+            lo = np.where(ag, np.maximum(lo, bk[:, d] - v), lo)
+            hi = np.where(ag, np.minimum(hi, bk[:, d] + v), hi)
+            amin = np.where(ag, np.minimum(amin, bk[:, d]), amin)
+            amax = np.where(ag, np.maximum(amax, bk[:, d]), amax)
+        for d in range(nb.shape[1]):
+            cl = clear[:, :, d]
+            hi = np.where(cl & up[:, d], np.minimum(hi, np.maximum(bk[:, d] - v, beta)), hi)
+            lo = np.where(cl & ~up[:, d], np.maximum(lo, np.minimum(bk[:, d] + v, beta)), lo)
         empty = lo > hi
         lo, hi = np.where(empty, amin, lo), np.where(empty, amax, hi)
         mean_bearing = total / count

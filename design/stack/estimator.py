@@ -436,8 +436,9 @@ class Estimator:
         x_odo, P_pred = self._predict(u_m, w_m, wheels, dt, r2)
         valid = self._valid(s, fresh)
         valid[:, 0] &= consistent  # a box beside the robot, a door recess: the pairs' x_tilde is not the corridor's
-        R = self._sonar_covariance(s, per_side, r, u_m, x_odo, P_pred, r1)
-        s, R, valid = self._one_sided_x(s, R, valid, self._reading_variance(r, u_m, x_odo, P_pred) * r1[:, None])
+        sig2 = self._reading_variance(r, u_m, x_odo, P_pred)
+        R = self._sonar_covariance(s, per_side, sig2, r1)
+        s, R, valid = self._one_sided_x(s, R, valid, sig2 * r1[:, None])
         used, rejected, reloc = self._gate(s.z, R, x_odo, P_pred, valid, consistent)
         i_s, I_s = observation_information(s.z, R, mask=used)
         if st.kind in ("fuzzy", "fixed"):
@@ -589,11 +590,10 @@ class Estimator:
             self._turn = np.where(self._await_new_wall, self._turn, 0.0)
         return s.valid & any_fresh[:, None] & ~self._await_new_wall[:, None]
 
-    def _sonar_covariance(self, s: SonarState, per_side: dict[str, SonarState], r: np.ndarray, u_m: np.ndarray,
-                          x_odo: np.ndarray, P_pred: np.ndarray,
+    def _sonar_covariance(self, s: SonarState, per_side: dict[str, SonarState], sig2: np.ndarray,
                           r1: np.ndarray) -> np.ndarray:
-        """Covariance of the sonar states (range noise, held readings' age), scaled by R1; shape (N, 2, 2)."""
-        sig2 = self._reading_variance(r, u_m, x_odo, P_pred)
+        """Covariance of the sonar states from the readings' variances ``sig2`` (:meth:`_reading_variance`), scaled
+        by R1; shape (N, 2, 2)."""
         if len(per_side) == 2:
             RL = sonar_covariance(per_side["left"], np.sqrt(sig2), "wall-left", self._geoms["left"])
             RR = sonar_covariance(per_side["right"], np.sqrt(sig2), "wall-right", self._geoms["right"])
