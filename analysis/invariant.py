@@ -47,6 +47,7 @@ the claim fail.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -69,6 +70,7 @@ __all__ = [
     "InvariantSet",
     "certified_invariant_set",
     "check_certified_invariant_set",
+    "envelope_in_sampled_set",
     "invariant_envelope",
     "polygon_lateral_extent",
     "sample_invariant_set",
@@ -692,6 +694,92 @@ def invariant_envelope(inv: InvariantSet, phi0: float = 0.0) -> float:
             break
         best = float(xe[i + 1])
     return best
+
+
+def _lands(inv: InvariantSet, img: tuple[float, float, float, float] | None) -> bool:
+    """Whether the box ``img`` lies in the certified cells of ``inv`` (and inside the paved box)."""
+    if img is None or img[0] < inv.x_edges[0] or img[1] > inv.x_edges[-1] or img[2] < inv.phi_edges[0] \
+            or img[3] > inv.phi_edges[-1]:
+        return False
+    i0, i1 = _index_range(inv.x_edges, img[0], img[1])
+    j0, j1 = _index_range(inv.phi_edges, img[2], img[3])
+    return bool(inv.certified[j0:j1 + 1, i0:i1 + 1].all())
+
+
+def envelope_in_sampled_set(gains: Any, limits: Limits, envelope: tuple[float, float], *, cells: Sequence[int] = (64, 48),
+                            pieces: int = 16, seed: int = 0) -> dict[str, Any]:
+    """Whether every sampled-loop trajectory from the envelope ``|x_tilde| <= x0, |phi| <= phi0`` keeps the
+    constraints for all time and converges, by the paved invariant set of the sampled loop.
+
+    The part of the envelope inside the certified cells is certified by them (:func:`invariant_envelope`). An
+    envelope that reaches the wall clearance at ``phi0 = 0`` (the tasks' default: ``x0`` = the clearance) ends a
+    cell short of it, where the flow is tangent to the wall and no cell can be proved; the segment
+    ``x_c <= x_tilde <= x0, phi = 0`` left over is proved piece by piece:
+
+    1. the first held period from ``(x, 0)``, ``x > 0``: ``omega = -k_x(x) x u < 0`` (eq. 7 at ``phi = 0``, with
+       ``u > 0``: both enclosed in arb), so ``phi(t) = omega t`` lies in ``[omega dt, 0]`` and ``x(t) = x + t u
+       sin(omega t/2) sinc(omega t/2) <= x`` (``|omega dt/2| < pi``): the arc stays between the centre line side it
+       started on and its start, inside the constraints when ``|omega dt| <= validity`` and ``u > 0``;
+    2. the state after that period is enclosed in arb (the exact zero-order-hold map, ``law.sampled_step``) and
+       mapped on with the paving's own enclosure (:func:`_sampled_chain`, every held arc checked) until an image lies
+       in certified cells, within 3 maps of 20 periods.
+
+    The mirror ``x_tilde < 0`` follows from the loop's odd symmetry. Returns ``{"holds", "x_certified_by_cells",
+    "pieces", "failed_piece", "seconds"}``.
+    """
+    key = (tuple(float(getattr(gains, k)) for k in ("k1", "k2", "a1", "a2", "k", "u_d")), repr(limits),
+           (float(envelope[0]), float(envelope[1])), tuple(cells), int(pieces), int(seed))
+    if key not in _ENVELOPE_CACHE:  # the tuner's re-check and the design's verification ask for the same gains
+        if len(_ENVELOPE_CACHE) >= 64:
+            _ENVELOPE_CACHE.pop(next(iter(_ENVELOPE_CACHE)))
+        _ENVELOPE_CACHE[key] = _envelope_in_sampled_set(gains, limits, (key[2][0], key[2][1]), cells, pieces, seed)
+    return dict(_ENVELOPE_CACHE[key])
+
+
+_ENVELOPE_CACHE: dict[Any, dict[str, Any]] = {}
+
+
+def _envelope_in_sampled_set(gains: Any, limits: Limits, envelope: tuple[float, float], cells: Sequence[int],
+                             pieces: int, seed: int) -> dict[str, Any]:
+    """:func:`envelope_in_sampled_set`, uncached."""
+    from .sampled import check_sampled_data_decrease
+
+    t0 = time.perf_counter()
+    x0, phi0 = float(envelope[0]), float(envelope[1])
+    sc = check_sampled_data_decrease(gains, limits, seed=seed)
+    level = sc.evidence.get("invariant_start_level")
+    out: dict[str, Any] = {"holds": False, "x_certified_by_cells": 0.0, "pieces": 0, "failed_piece": None}
+    if not (sc.holds and level is not None and level > 0 and limits.dt > 0):
+        out["note"] = "sampled_data_decrease does not hold: no sampled invariant set"
+        return {**out, "seconds": time.perf_counter() - t0}
+    fp = limits.footprint
+    half = float(limits.clearance) + limits.reach() if fp is not None else None
+    inv = certified_invariant_set(gains, limits, loop="sampled", cells=cells, target_level=float(level), footprint=fp,
+                                  half_width=half)
+    con = _constraints(gains, limits, fp, half)
+    xc = invariant_envelope(inv, phi0)
+    out["x_certified_by_cells"] = xc
+    if x0 <= xc:
+        return {**out, "holds": True, "seconds": time.perf_counter() - t0}
+    if phi0 > 0 or xc <= 0:
+        out["note"] = "the envelope leaves the certified cells away from the phi = 0 segment"
+        return {**out, "seconds": time.perf_counter() - t0}
+    A = ARB.get()
+    edges = np.linspace(xc, x0, pieces + 1)
+    for a, b in itertools.pairwise(edges):
+        X, P = ball(float(a), float(b)), ball(0.0, 0.0)
+        u, w = law.law(X, P, gains, A)
+        first_ok = (lower(u) > 0 and upper(w) < 0 and upper(abs(w)) * limits.dt <= min(limits.validity_angle, math.pi)
+                    and _inside(float(a), float(b), 0.0, 0.0, gains, con))
+        x1, p1 = law.sampled_step(X, P, gains, limits.dt, A)
+        img = (lower(x1), upper(x1), lower(p1), upper(p1))
+        ok = first_ok and _inside(*img, gains, con) and (
+            _lands(inv, img) or any(_lands(inv, im) for im in _sampled_chain(*img, gains, limits.dt, 20, 3, con)))
+        out["pieces"] += 1
+        if not ok:
+            out["failed_piece"] = (float(a), float(b))
+            return {**out, "seconds": time.perf_counter() - t0}
+    return {**out, "holds": True, "seconds": time.perf_counter() - t0}
 
 
 def sample_invariant_set(inv: InvariantSet, n: int, rng: np.random.Generator) -> np.ndarray:

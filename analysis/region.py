@@ -234,6 +234,15 @@ def check_certified_region(gains: Any, limits: Limits, envelope: tuple[float, fl
         # up to floating-point rounding: a clearance such as 1.40/2 - 0.25 is 0.44999999999999996 m,
         # so an envelope "at the wall" (0.45 m) would otherwise fail by 1e-17
         env_ok = env_v <= reg.c * (1 + 1e-12)
+    by_paving = None
+    if envelope is not None and not env_ok:
+        # the level set of the fixed V cannot follow the constraints (for strong lateral gains it stops far short of
+        # the wall clearance at phi = 0); the paved invariant set of the sampled loop, the loop the robot runs, may
+        # still certify the envelope (analysis/invariant.py, docs/invariant.md)
+        from .invariant import envelope_in_sampled_set
+
+        by_paving = envelope_in_sampled_set(gains, limits, envelope, seed=seed)
+        env_ok = bool(by_paving["holds"])
     holds = bool(reg.c > 0 and ok_iv and ok_sample and env_ok)
     levels_txt = ", ".join(f"{k} {v:.5g}" for k, v in reg.levels.items())
     detail = (
@@ -249,7 +258,13 @@ def check_certified_region(gains: Any, limits: Limits, envelope: tuple[float, fl
     cex = None if iv["counterexample"] is None else {"kind": "state", **iv["counterexample"]}
     if envelope is not None:
         detail += (f" Initial-error envelope |x| <= {envelope[0]:.3g} m, |phi| <= {math.degrees(envelope[1]):.3g} deg: "
-                   f"max V = {env_v:.5g} " + ("inside." if env_ok else "NOT inside the certified set."))
+                   f"max V = {env_v:.5g} " + ("inside." if by_paving is None else "outside the level set"))
+        if by_paving is not None:
+            detail += ("; certified instead by the paved invariant set of the sampled loop (interval-rigorous: every "
+                       "trajectory from it keeps wall clearance, sonar validity and u > 0 for all time and converges; "
+                       f"its cells reach {by_paving['x_certified_by_cells']:.4g} m at phi = 0)." if env_ok else
+                       f"; NOT certified by the paved invariant set of the sampled loop either "
+                       f"({by_paving.get('note') or 'piece ' + str(by_paving['failed_piece'])}).")
         if not env_ok:
             cex = {"kind": "state", "x_tilde": envelope[0], "phi": envelope[1], "V": env_v, "c": reg.c}
     return Claim(
@@ -258,14 +273,16 @@ def check_certified_region(gains: Any, limits: Limits, envelope: tuple[float, fl
         "so it is a certified region of attraction",
         holds=holds,
         margin=reg.c,
-        method="symbolic + interval-rigorous + sampled",
+        method="symbolic + interval-rigorous + sampled" + (" (envelope: paved invariant set, sampled loop)"
+                                                           if by_paving is not None and env_ok else ""),
         detail=detail,
         assumptions=("continuous-time loop with the true state (sampling: see sampled_data_decrease)",
                      f"wall clearance {limits.clearance:.4g} m = corridor half-width - the footprint's reach"
                      + ("; the footprint polygon's reach h(phi) = max_v |x_v sin(phi) + y_v cos(phi)| taken at every "
                         "heading" if limits.footprint is not None else " (a round footprint)")),
         evidence={"c": reg.c, "x_extent": reg.x_extent, "phi_extent": reg.phi_extent, "binding": reg.binding,
-                  "levels": reg.levels, "interval": iv, "envelope_V": env_v},
+                  "levels": reg.levels, "interval": iv, "envelope_V": env_v,
+                  **({"envelope_by_paving": by_paving} if by_paving is not None else {})},
         counterexample=cex,
         seconds=time.perf_counter() - t0,
     )

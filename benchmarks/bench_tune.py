@@ -12,9 +12,10 @@ settling time from the envelope's worst state (sampled nonlinear loop). Then eve
 ``verification/selection.py: SpecCampaign``, one seed: common random numbers, the deployed stack) and, for the
 tuner, ``select_design`` picks among its candidates exactly as ``corridornav design`` does.
 
-- ``tuner``: ``tune_candidates`` with ``corridornav design``'s cautions and ``d_max`` (convex slices + CasADi at the
-  smallest caution, ``k`` raised for the others, avoidance into the budget left) then ``select_design`` with every
-  candidate verified before its campaign;
+- ``tuner``: ``corridornav design``'s candidates (``verification/design_job.py: design_candidates``: convex slices +
+  CasADi at the smallest caution, ``k`` raised for the others, the line search toward the trajectory sonar bound,
+  the corner bound at the campaign maps' narrowest corner, the paper's avoidance constants or the budget filled)
+  then ``select_design`` (campaigns stopped once a candidate cannot qualify, verification once one qualifies);
 - ``COBYLA``: scipy.optimize.minimize(method="COBYLA") on the settling time with every constraint's margin as an
   inequality, from the paper's gains, ``--budget`` evaluations;
 - ``random``: ``--budget`` log-uniform samples of the box (seeded ``numpy.random.Generator``), the feasible one
@@ -36,11 +37,11 @@ import numpy as np
 from corridornav.analysis import load_gains
 from corridornav.analysis.bounds import avoidance_sup
 from corridornav.design import load_robot
+from corridornav.design.errors import DesignInfeasibleError
 from corridornav.design.task import load_task
-from corridornav.design.tuning.candidates import tune_candidates
 from corridornav.design.tuning.constraints import evaluate_constraints, resolve_spec, settling_time
 from corridornav.verification.campaign import campaign_spec_for
-from corridornav.verification.design_job import DESIGN_CAUTIONS, DESIGN_D_MAX
+from corridornav.verification.design_job import design_candidates, reported_candidate
 from corridornav.verification.selection import SpecCampaign, select_design
 from corridornav.verification.verify import verify
 
@@ -136,7 +137,7 @@ def campaign_row(name, g, settle, feasible, secs, ev, seed, paper, robot, task):
 
 def _tuner(robot, task, paper_gains, ev, seed):
     t0 = time.perf_counter()
-    cands = tune_candidates(robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False)
+    cands = design_candidates(robot, task, seed=seed)
     t_tune = time.perf_counter() - t0
 
     seen = {}
@@ -152,9 +153,8 @@ def _tuner(robot, task, paper_gains, ev, seed):
         chosen = next(c for c in cands if c.name == sel.chosen.name)
     except Exception as exc:  # the diagnosis is the result
         print(f"tuner: no candidate qualifies: {exc}")
-        # as corridornav design: the verified candidate with the lowest bound (its campaign is cached), else the fastest
-        tried = [c for c in cands if not screen(c.gains)] or cands
-        chosen = min(tried, key=lambda c: (ev(c.gains, seed).upper_bound(), c.settling))
+        # as corridornav design: the verified candidate with the lowest bound of its campaign as run, else the fastest
+        chosen = reported_candidate(cands, exc, screen) if isinstance(exc, DesignInfeasibleError) else cands[0]
     print(f"tuner: tune_candidates {t_tune:.1f} s, then verification and campaigns of the candidates "
           f"{time.perf_counter() - t0 - t_tune:.1f} s")
     return chosen, t_tune  # the design time, like the peers' (their verification and campaign are timed apart)

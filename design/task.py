@@ -38,11 +38,13 @@ from corridornav.analysis._io import ConfigError, builtin_names, check_keys, che
 
 from .robot import RobotProfile
 
-__all__ = ["TURN_RATE_BOUNDS", "Margins", "Task", "builtin_tasks", "load_task", "task_from_dict"]
+__all__ = ["SONAR_BOUNDS", "TURN_RATE_BOUNDS", "Margins", "Task", "builtin_tasks", "load_task", "task_from_dict"]
 
 
 #: How the turn-rate constraint bounds ``|omega|`` (:attr:`Task.turn_rate_bound`).
 TURN_RATE_BOUNDS = ("eq8", "tight")
+#: How the sonar-validity constraint bounds ``|phi(t)|`` from the envelope (:attr:`Task.sonar_bound`).
+SONAR_BOUNDS = ("level-set", "trajectory")
 
 
 @dataclass(frozen=True)
@@ -130,6 +132,15 @@ class Task:
     corner_bound : bool
         Replace the calibrated ``turn_authority`` by the derived corner bound (``k1 phi/(a1 + phi) >= u_d cos(phi)/R``
         at ``phi = pi/4``, ``R`` the largest arc through the narrowest corner; docs/tuning.md). Default False.
+    sonar_bound : {"level-set", "trajectory"}
+        How the constraint ``sonar_validity`` bounds the heading error reached from the envelope:
+        ``"level-set"`` (default) by the Lyapunov level, ``sqrt(2 V(x0, phi0))`` (V of eq. 5 is non-increasing,
+        so ``|phi(t)|`` stays below it; for the paper's gains 13.9 deg from x0 = 0.409 m where the trajectory
+        reaches 3.3 deg: it caps ``k2`` far below what the sensor needs); ``"trajectory"``: the largest ``|phi|``
+        along the sampled loop (zero-order hold at ``dt``) from a grid of envelope states (numeric; the CasADi
+        stage imposes the same as path constraints along its trajectories), to be certified afterwards by the
+        paved invariant set (claim ``certified_invariant_set``, interval-rigorous, whose cells keep the sonar
+        validity for all time). docs/tuning.md.
     turn_rate_bound : {"eq8", "tight"}
         How the turn-rate and wheel-speed constraints bound ``|omega|``: ``"eq8"`` by eq. (8),
         ``k1 + k2 u_d`` (each factor bounded separately, very conservative; the claim
@@ -173,6 +184,7 @@ class Task:
     corner_width: float | None = None
     corner_bound: bool = False
     turn_rate_bound: str = "eq8"
+    sonar_bound: str = "level-set"
     settle_tol: float = 0.02
     settle_on: str = "x_tilde"
     robustness: float = 0.01
@@ -224,6 +236,8 @@ class Task:
             raise ConfigError(f"Task.corner_bound: expected true or false, got {self.corner_bound!r}")
         if self.turn_rate_bound not in TURN_RATE_BOUNDS:
             raise ConfigError(f"Task.turn_rate_bound: expected 'eq8' or 'tight', got {self.turn_rate_bound!r}")
+        if self.sonar_bound not in SONAR_BOUNDS:
+            raise ConfigError(f"Task.sonar_bound: expected 'level-set' or 'trajectory', got {self.sonar_bound!r}")
         if self.settle_on not in ("x_tilde", "state"):
             raise ConfigError(f"Task.settle_on: expected 'x_tilde' or 'state', got {self.settle_on!r}")
         if not isinstance(self.margins, Margins):
@@ -304,6 +318,7 @@ class Task:
             d["corner_width"] = self.corner_width
         d["corner_bound"] = self.corner_bound
         d["turn_rate_bound"] = self.turn_rate_bound
+        d["sonar_bound"] = self.sonar_bound
         d["settle_tol"] = self.settle_tol
         d["settle_on"] = self.settle_on
         d["robustness"] = self.robustness
@@ -318,7 +333,8 @@ class Task:
 
 _TOP = ("name", "description", "corridor_width", "wall_distance", "u_d", "u_d_max", "envelope_x", "envelope_phi_deg",
         "avoidance_allowance", "turn_authority", "caution", "noise_gain_heading",
-        "noise_gain_lateral", "swerve_margin", "corner_width", "corner_bound", "turn_rate_bound", "settle_tol", "settle_on",
+        "noise_gain_lateral", "swerve_margin", "corner_width", "corner_bound", "turn_rate_bound", "sonar_bound",
+        "settle_tol", "settle_on",
         "robustness", "horizon", "safety_target", "margins")
 _MARGINS = ("turn_rate", "wheel_speed", "forward_motion", "sonar_validity_deg", "spectral_radius", "chatter")
 
@@ -383,6 +399,10 @@ def task_from_dict(data: dict[str, Any], origin: str = "<dict>") -> Task:
         if data["turn_rate_bound"] not in TURN_RATE_BOUNDS:
             raise ConfigError(f"task.turn_rate_bound: expected \"eq8\" or \"tight\", got {data['turn_rate_bound']!r}")
         kw["turn_rate_bound"] = data["turn_rate_bound"]
+    if "sonar_bound" in data:
+        if data["sonar_bound"] not in SONAR_BOUNDS:
+            raise ConfigError(f"task.sonar_bound: expected \"level-set\" or \"trajectory\", got {data['sonar_bound']!r}")
+        kw["sonar_bound"] = data["sonar_bound"]
     if "margins" in data:
         m = data["margins"]
         if not isinstance(m, dict):

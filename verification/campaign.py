@@ -304,6 +304,24 @@ def campaign_spec_for_corridor(robot: RobotProfile, corridor_width: float, envel
     return CampaignSpec(runs=runs, seed=seed, envelope=(x0, phi0), **changes)
 
 
+def narrowest_corner(spec: CampaignSpec) -> float | None:
+    """Width (m) of the narrowest corner the campaign's maps contain, for the design's corner bound.
+
+    A wall-following map's corner is taken as a corridor of twice its wall distance (the robot keeps ``d_wall``
+    from both walls of a concave corner: :meth:`corridornav.design.Task.corner_width_for` does the same for a
+    wall task); a corridor map counts when its reference turns by 45 deg or more (its width). ``None``: no map has
+    a corner.
+    """
+    widths: list[float] = []
+    for name in spec.maps:
+        sc = load_scenario(name)
+        if sc.mode != "corridor":
+            widths.append(2.0 * float(sc.d_wall))
+        elif _corner_point(sc) is not None and sc.width is not None:
+            widths.append(float(sc.width))
+    return min(widths) if widths else None
+
+
 # ------------------------------------------------------------------------------- map geometry
 def _arclength(ref: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
@@ -982,7 +1000,8 @@ class CampaignInterrupted(KeyboardInterrupt):
 def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignSpec,
                   progress: Callable[[str], None] | None = None, *, options: SimOptions | None = None,
                   controller: Callable[..., Any] = estimated_controller, executor: Any = None, chunk: int | None = None,
-                  keep_traces: bool | None = None) -> list[CampaignResult]:
+                  keep_traces: bool | None = None,
+                  stop: Callable[[Sequence[RunRecord]], bool] | None = None) -> list[CampaignResult]:
     """Run several gain sets on the same campaign draws (common random numbers), in chunks, on an executor.
 
     The result does not depend on ``chunk`` or ``executor``: each run's outcome depends on its seed, start,
@@ -1010,6 +1029,11 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
         Keep every batch's per-step recordings (:attr:`CampaignResult.traces`). Default: kept in-process
         (figures, :meth:`CampaignResult.trace`), not shipped back from a Dask cluster; without them
         :meth:`CampaignResult.trace` re-simulates the run (bit-identical, see above).
+    stop : callable, optional
+        ``stop(records) -> bool``, called after each chunk with a gain set's records so far: once it is true for
+        every gain set the campaign stops and the results are partial (``partial=True``), e.g. a design candidate
+        that has already failed more runs than it may (``corridornav.verification.selection``). The chunks are
+        interleaved over the maps, so a stopped campaign has covered every map about equally.
 
     Returns
     -------
@@ -1043,6 +1067,9 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
                     if progress is not None:
                         runs = sum(len(chunks[j].index) for j in done)
                         progress(f"{chunks[k].layout.name} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
+                    if stop is not None and len(done) < len(chunks) and all(
+                            stop([r for j in done for r in done[j].records[gi]]) for gi in range(len(gl))):
+                        break
         except KeyboardInterrupt:
             raise CampaignInterrupted(_merge(gl, robot, spec, chunks, done, options, controller)) from None
         return _merge(gl, robot, spec, chunks, done, options, controller)

@@ -17,7 +17,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -29,7 +29,7 @@ from corridornav.analysis.jsonio import dumps_json
 from corridornav.design import RobotProfile, Task, TuneResult, write_gains
 from corridornav.design.errors import DesignInfeasibleError
 
-from .campaign import CampaignResult, campaign_spec_for, empirical_roa, run_scenarios
+from .campaign import CampaignResult, campaign_spec_for, empirical_roa, narrowest_corner, run_scenarios
 from .evidence import comparison_section, evidence_sections
 from .outdir import OutputDir, check_output_dir_path, claim_output_dir
 from .report import ReportDocument, Verdict, build_document, verdict_of, write_report
@@ -221,7 +221,7 @@ def _failing_claims(rep: Report) -> tuple[str, ...]:
 
 @dataclass
 class _Screen:
-    """Verify a candidate's analytic claims before its campaign (:func:`select_design`'s ``screen``); the
+    """Verify a candidate's analytic claims once its campaign qualifies (:func:`select_design`'s ``screen``); the
     reports are kept by the gain set's identity so the chosen candidate's report is not computed twice."""
 
     robot: RobotProfile
@@ -246,25 +246,49 @@ def _choose(cands: list[Any], paper: Any, evaluator: SpecCampaign | None, screen
             target: float) -> tuple[Any, Selection | dict[str, Any] | None]:
     """The candidate chosen, and the selection record.
 
-    Candidates are taken fastest first; each is verified (every analytic claim) before its campaign and dropped
-    when a required claim fails. :func:`select_design` returns the first verified candidate whose campaign
-    qualifies; when none does, the verified candidate with the lowest collision bound (then the fastest) is kept
-    so the report can show it (the fastest candidate when none verifies), and the record carries the diagnosis
-    (which candidates were dropped and why, which failed where in the campaign, what would relax it). Without a
-    campaign (``evaluator`` None) the fastest verified candidate is kept.
+    Candidates are taken fastest first; each runs its campaign (stopped once it cannot qualify), and one whose
+    campaign qualifies is verified (every analytic claim) and dropped when a required claim fails.
+    :func:`select_design` returns the first such candidate that verifies; when none does, the verified candidate
+    with the lowest collision bound (then the fastest) is kept so the report can show it (the fastest candidate
+    when none verifies), and the record carries the diagnosis (which candidates failed where in the campaign,
+    which were dropped and why, what would relax it). Without a campaign (``evaluator`` None) the fastest verified
+    candidate is kept.
     """
     if evaluator is None:
         return next((c for c in cands if not screen(c.gains)), cands[0]), None
     try:
         sel = select_design(cands, paper, evaluator, seed=seed, target=target, screen=screen)
     except DesignInfeasibleError as exc:
-        tried = [c for c in cands if not screen(c.gains)]
-        if not tried:
-            return cands[0], {"qualified": False, "diagnosis": exc.summary, **exc.to_dict()}
-        bounds = [evaluator(c.gains, seed).upper_bound() for c in tried]  # cached: these ran their campaign
-        best = min(range(len(tried)), key=lambda i: (bounds[i], tried[i].settling))
-        return tried[best], {"qualified": False, "diagnosis": exc.summary, **exc.to_dict()}
+        return reported_candidate(cands, exc, screen), {"qualified": False, "diagnosis": exc.summary, **exc.to_dict()}
     return next(c for c in cands if c.gains is sel.gains), sel
+
+
+def reported_candidate(cands: Sequence[Any], exc: DesignInfeasibleError, screen: Callable[[Any], Sequence[str]]) -> Any:
+    """The candidate a design none of whose candidates qualifies reports: the lowest bound of the campaigns as run
+    (``exc.diagnosis`` of :func:`select_design`; a candidate's campaign stops once it cannot qualify), then the
+    fastest, among those that verify (``screen`` empty); the fastest candidate when none verifies. Its campaign is
+    then run in full for the report."""
+    ran = {v["name"]: v["collision_bound_95"] for v in exc.diagnosis.get("candidates", ())}
+    order = sorted(cands, key=lambda c: (ran.get(c.name, 1.0), c.settling))
+    return next((c for c in order if not screen(c.gains)), cands[0])
+
+
+def design_candidates(robot: RobotProfile, task: Task, *, campaign: bool = True, seed: int = 0,
+                      objective: str = "settling", progress: Callable[[str], None] | None = None) -> list[Any]:
+    """The candidates ``corridornav design`` proposes (``benchmarks/bench_tune.py`` uses the same), fastest first.
+
+    :func:`corridornav.design.tuning.candidates.tune_candidates` with :data:`DESIGN_CAUTIONS`, :data:`DESIGN_D_MAX`,
+    every candidate (not the Pareto front), the line search toward the trajectory sonar bound, and the corner bound
+    at the narrowest corner the design is judged on: with a campaign, its maps' (wall following at ``d_wall = 0.5`` m
+    is a 1.0 m corner, narrower than the 1.40 m corridor), unless the task names its own ``corner_width``.
+    """
+    from corridornav.design.tuning.candidates import tune_candidates
+
+    corner = narrowest_corner(campaign_spec_for(task, robot, runs=1, seed=seed)) if campaign else None
+    design_task = task if task.corner_width is not None or corner is None else task.replace(
+        corner_width=min(corner, task.corner_width_for(robot)))
+    return tune_candidates(robot, design_task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False,
+                           objective=objective, progress=progress, line_search=True)
 
 
 def _check_args(campaign: Any, safety_target: Any) -> None:
@@ -360,12 +384,8 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
         prog.step(name)
         return value
 
-    from corridornav.design.tuning.candidates import tune_candidates
-
-    # every candidate, not only the Pareto front: each is verified, then campaigned, lazily and fastest first
-    cands = timed("tune candidates", lambda: tune_candidates(
-        robot, task, cautions=DESIGN_CAUTIONS, d_maxes=DESIGN_D_MAX, pareto=False, objective=objective,
-        progress=prog.note))
+    cands = timed("tune candidates", lambda: design_candidates(robot, task, campaign=bool(campaign), seed=seed,
+                                                              objective=objective, progress=prog.note))
     paper = load_gains("paper")
     width = task.corridor_width if task.corridor_width is not None else 2 * (task.wall_distance or 0.5)
     law = cands[0].tune
@@ -380,7 +400,7 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
     camp = camp_p = None
     if evaluator is not None:
         camp_p = evaluator.prefetch([paper], seed)[0]
-        if evaluator.has(chosen.gains, seed):  # a candidate dropped before the campaign has none
+        if evaluator.has(chosen.gains, seed):  # a candidate never campaigned has none
             camp = evaluator.prefetch([chosen.gains], seed)[0]
     tuned = replace(chosen.tune, gains=chosen.gains) if chosen.tune is not None else None
     if tuned is None:  # pragma: no cover - tune_candidates always records the law's design

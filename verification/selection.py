@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, runtime_checkable
 
 from corridornav.analysis import GainSet
@@ -226,10 +226,35 @@ def _failures_of(outcome: Any) -> tuple[Failure, ...]:
     return tuple(out)
 
 
+def _disqualified(paper: CampaignOutcome, target: float, confidence: float) -> Callable[[Sequence[Any]], bool]:
+    """``stop(records)``: true once a candidate's runs so far already rule it out on the paper's full campaign.
+
+    A candidate qualifies with at most ``c_max`` failed runs (collisions or divergences; the largest count whose
+    Clopper-Pearson bound over the paper's ``N`` runs is within ``target``) and at most as many runs short of the
+    goal as the paper's gains (the same draws, so the same ``N``). Either count only grows with more runs and the
+    bound only falls with ``N``, so a campaign stopped there could not have qualified: the partial verdict is the
+    full one.
+    """
+    n = int(paper.n_runs)
+    c_max = -1
+    while c_max + 1 <= n and clopper_pearson_upper(c_max + 1, n, confidence) <= target:
+        c_max += 1
+    short_max = n - round(paper.success_rate * n)
+
+    def stop(records: Sequence[Any]) -> bool:
+        failed = sum(1 for r in records if r.failed)
+        short = sum(1 for r in records if not r.succeeded)
+        return failed > c_max or short > short_max
+
+    return stop
+
+
 def _verdict(name: str, settling: float, outcome: CampaignOutcome, target: float, paper_success: float | None,
              confidence: float) -> CandidateVerdict:
     bound = float(outcome.upper_bound(confidence))
     reasons = []
+    if getattr(getattr(outcome, "result", None), "partial", False):
+        reasons.append(f"campaign stopped after {outcome.n_runs} runs, when it could no longer qualify")
     if bound > target:
         reasons.append(f"collision bound {100 * bound:.3g} % > target {100 * target:.3g} % "
                        f"({outcome.n_collisions} collisions in {outcome.n_runs} runs, one-sided {100 * confidence:g} % "
@@ -263,14 +288,15 @@ def _relax_hints(verdicts: Sequence[CandidateVerdict], target: float, confidence
     if any(v.runs > 0 and v.collisions == 0 and v.runs < n_min for v in verdicts):
         hints.append(f"run at least {n_min} campaign runs (a collision-free campaign of fewer cannot show "
                      f"{100 * target:.3g} % at {100 * confidence:g} % confidence)")
-    if any(v.runs == 0 for v in verdicts):
-        hints.append("the candidates dropped before the campaign fail an analytic claim: see their reasons "
+    if any("an analytic claim fails" in r for v in verdicts for r in v.reasons):
+        hints.append("the candidates that qualified in the campaign fail an analytic claim: see their reasons "
                      "(corridornav verify on their gains names the margin)")
     # the campaign's phases (RunRecord.phase) and the Failure vocabulary ("avoidance", "wall") both count
     phases = Counter(f.phase.split(" (")[0] for v in verdicts for f in v.failures)
     if phases.get("avoidance") or phases.get("obstacle pass"):
-        hints.append("give the avoidance more room: a larger d_max or k_psi (the swerve bound, docs/tuning.md), "
-                     "which needs turn rate the law must leave free")
+        hints.append("less lateral gain (k2/a2: slower settling, the centring pulls robots back into the obstacles they "
+                     "pass; in every campaign measured the faster laws lost more robots there, docs/tuning.md), or "
+                     "more room for the avoidance (d_max, the swerve bound)")
     if phases.get("wall") or phases.get("corner"):
         hints.append("more heading authority or a lower speed at corners (the corner bound, docs/tuning.md)")
     if any(f.phase.endswith("sonar fault") or f.phase.endswith("(sonar fault)") for v in verdicts for f in v.failures):
@@ -303,9 +329,9 @@ def select_design(candidates: Sequence[Any], paper: GainSet, evaluator: Campaign
         Called with a line of text before each campaign.
     screen : callable, optional
         ``screen(gains) -> reasons``: the analytic claims a candidate fails (empty when every required one holds),
-        e.g. the failing claims of :func:`corridornav.verification.verify.verify`. Called on each candidate, in
-        order, *before* its campaign; a candidate with reasons is not simulated (its verdict has no runs, bound 1)
-        and the diagnosis says why it was dropped.
+        e.g. the failing claims of :func:`corridornav.verification.verify.verify`. Called on a candidate once its
+        campaign qualifies (before it is accepted); a candidate with reasons is dropped, the diagnosis says why, and
+        the next one is tried.
 
     Returns
     -------
@@ -329,14 +355,19 @@ def select_design(candidates: Sequence[Any], paper: GainSet, evaluator: Campaign
     paper_v = _verdict("paper", math.nan, ref, target, None, confidence)
     verdicts = []
     for name, gains, settling in sorted(candidates, key=lambda c: c[2]):
-        dropped = tuple(screen(gains)) if screen is not None else ()
-        if dropped:  # an analytic claim fails: the campaign could not make it deployable
-            say(f"candidate {name}: dropped before the campaign ({'; '.join(dropped)})")
-            verdicts.append(CandidateVerdict(name, float(settling), 0, 0, 1.0, math.nan, False,
-                                             tuple(f"dropped before the campaign: {r}" for r in dropped)))
-            continue
         say(f"campaign: candidate {name} (settles in {settling:.3g} s)")
-        v = _verdict(name, settling, evaluator(gains, seed), target, paper_v.success_rate, confidence)
+        if getattr(evaluator, "early_stop", False):
+            outcome = evaluator(gains, seed, stop=_disqualified(ref, target, confidence))  # type: ignore[call-arg]
+        else:
+            outcome = evaluator(gains, seed)
+        v = _verdict(name, settling, outcome, target, paper_v.success_rate, confidence)
+        # screened once its campaign qualifies (a campaign stopped at its first disqualifying run is cheaper than
+        # the full verification of every candidate, and the tuner has re-checked the rigorous claims already)
+        dropped = tuple(screen(gains)) if screen is not None and v.qualifies else ()
+        if dropped:
+            say(f"candidate {name}: qualified in the campaign, dropped ({'; '.join(dropped)})")
+            v = replace(v, qualifies=False, reasons=tuple(f"qualified in the campaign but an analytic claim fails: {r}"
+                                                          for r in dropped))
         verdicts.append(v)
         if v.qualifies:
             return Selection(gains, v, paper_v, tuple(verdicts), seed, target)
@@ -405,21 +436,32 @@ class SpecCampaign:
         self.robot, self.spec, self.progress = robot, spec, progress
         self._done: dict[tuple[int, int], Any] = {}
 
-    def prefetch(self, gains: Sequence[GainSet], seed: int) -> list[Any]:
-        """Run the campaign of every gain set in ``gains`` on the draws of ``seed``; the raw CampaignResults."""
+    #: :func:`select_design` may pass ``stop`` (a candidate's campaign ends once it cannot qualify).
+    early_stop = True
+
+    def prefetch(self, gains: Sequence[GainSet], seed: int, stop: Callable[[Sequence[Any]], bool] | None = None) -> list[Any]:
+        """Run the campaign of every gain set in ``gains`` on the draws of ``seed``; the raw CampaignResults.
+
+        ``stop``: see :func:`corridornav.verification.campaign.run_campaigns` (the result may then be partial). A
+        stored partial result is run again in full when asked for without ``stop``.
+        """
         from dataclasses import replace
 
         from .campaign import run_campaigns
 
-        todo = [g for g in gains if (id(g), seed) not in self._done]
+        def stored(g: GainSet) -> bool:
+            hit = self._done.get((id(g), seed))
+            return hit is not None and (stop is not None or not hit[1].partial)
+
+        todo = [g for g in gains if not stored(g)]
         if todo:
-            results = run_campaigns(todo, self.robot, replace(self.spec, seed=seed), progress=self.progress)
+            results = run_campaigns(todo, self.robot, replace(self.spec, seed=seed), progress=self.progress, stop=stop)
             for g, r in zip(todo, results, strict=True):
                 self._done[(id(g), seed)] = (g, r)  # keep g alive so its id stays unique
         return [self._done[(id(g), seed)][1] for g in gains]
 
-    def __call__(self, gains: GainSet, seed: int) -> _Evaluated:
-        return _Evaluated(self.prefetch([gains], seed)[0])
+    def __call__(self, gains: GainSet, seed: int, stop: Callable[[Sequence[Any]], bool] | None = None) -> _Evaluated:
+        return _Evaluated(self.prefetch([gains], seed, stop)[0])
 
     def has(self, gains: GainSet, seed: int) -> bool:
         """Whether the campaign of ``gains`` (this very object) on the draws of ``seed`` has been run."""

@@ -97,8 +97,11 @@ class Candidate:
                 "claims": {c.id: bool(c.holds) for c in self.claims}}
 
 
-def fit_avoidance(g: GainSet, spec: DesignSpec, d_max: float) -> GainSet:
+def fit_avoidance(g: GainSet, spec: DesignSpec, d_max: float, fill: bool = True) -> GainSet:
     """``g`` with the avoidance constants designed into the turn-rate budget its law leaves (see the module).
+
+    ``fill``: scale the paper's ``(k_psi, gamma)`` to the whole budget (True), or keep the paper's constants where
+    they fit and scale them down only where they do not (False).
 
     Raises
     ------
@@ -123,13 +126,15 @@ def fit_avoidance(g: GainSet, spec: DesignSpec, d_max: float) -> GainSet:
     shape = paper.replace(d_min=d_min, d_max=d_max)
     wp = avoidance_sup(shape).upper
     s = budget / wp * (1 - 2e-3)  # a little room for the rounding of k_psi and gamma (re-verified anyway)
+    s = s if fill else min(s, 1.0)
     return g.replace(k_psi=paper.k_psi * s, gamma=paper.gamma * s, B=paper.B, K=paper.K, a=paper.a, d_min=d_min,
                      d_max=d_max)
 
 
-def _candidate(res: TuneResult, d_max: float, name: str, caution: float) -> Candidate | None:
-    """The tuned law with avoidance designed for ``d_max``, re-checked; None if something fails."""
-    g = fit_avoidance(res.gains, res.spec, d_max)
+def _candidate(res: TuneResult, d_max: float, name: str, caution: float, fill: bool = True) -> Candidate | None:
+    """The tuned law with avoidance designed for ``d_max`` (``fill``: see :func:`fit_avoidance`), re-checked; None if
+    something fails."""
+    g = fit_avoidance(res.gains, res.spec, d_max, fill)
     wp = avoidance_sup(g).upper
     spec = replace(res.spec, omega_p_max=wp, avoidance={k: float(getattr(g, k)) for k in
                                                         ("k_psi", "gamma", "B", "K", "a", "d_min", "d_max")})
@@ -145,7 +150,8 @@ def _candidate(res: TuneResult, d_max: float, name: str, caution: float) -> Cand
     enc = swerve_encounter(g, spec.robot.footprint_radius, spec.dt, margin=spec.task.swerve_margin)
     cand = Candidate(name=name, gains=g, settling=float(max(res.settling["tuned"])), constraints=dict(cons), claims=claims,
                      turn_rate=turn_rate_sup(g),
-                     settings={"caution": caution, "d_max": d_max, "avoidance_scale": g.k_psi, "swerve_spare": enc.spare},
+                     settings={"caution": caution, "d_max": d_max, "avoidance_scale": g.k_psi, "swerve_spare": enc.spare,
+                               "fill": float(fill)},
                      tune=res)
     return cand if cand.holds else None
 
@@ -201,6 +207,54 @@ def raise_caution(res: TuneResult, caution: float, seed: int = 0) -> TuneResult 
                    settling=settle)
 
 
+#: Steps ``lambda`` of the line search from the level-set design toward the trajectory design (see :func:`toward`).
+LINE_STEPS = (0.05, 0.1, 0.2, 0.3)
+
+
+def toward(res: TuneResult, robot: RobotProfile, steps: Sequence[float] = LINE_STEPS, seed: int = 0) -> list[TuneResult]:
+    """Laws between ``res`` (designed under the level-set sonar bound) and the design the tuner finds when the sonar
+    validity is bounded along the trajectories instead (task ``sonar_bound = "trajectory"``).
+
+    The level set caps ``k2`` far below what the sensor needs (docs/tuning.md, "Sonar validity along the
+    trajectories"); without it the shooting design overshoots the constraints that have no solver form (``swerve``,
+    the rigorous turn-rate sup). So the constants are moved on the segment ``g(lambda) = g0 + lambda (g* - g0)``
+    (``k1, k2, a1, a2``; ``k`` of ``res``) for each ``lambda`` of ``steps`` in order, every named constraint is
+    evaluated under the trajectory bound and the rigorous re-check of the tuner is run; the search stops at the
+    first point that fails. Returns the laws that pass (possibly none), each a full :class:`TuneResult`.
+    """
+    task = res.spec.task.replace(sonar_bound="trajectory")
+    try:
+        star = tune_gains(robot, task, objective=res.objective, name=res.gains.name).gains
+        target = {k: float(getattr(star, k)) for k in ("k1", "k2", "a1", "a2")}
+    except DesignInfeasibleError as exc:  # the usual case: the shooting design fails swerve / the rigorous sup
+        got = exc.diagnosis.get("gains", {}).get("casadi")
+        if got is None:
+            return []
+        target = {k: float(got[k]) for k in ("k1", "k2", "a1", "a2")}
+    spec = replace(res.spec, task=task)
+    g0 = res.gains
+    out: list[TuneResult] = []
+    for lam in steps:
+        g = g0.replace(**{k: float(getattr(g0, k)) + lam * (v - float(getattr(g0, k))) for k, v in target.items()})
+        g, cons, _digits = round_gains(g, lambda gg: evaluate_constraints(gg, spec))
+        if not all(c.holds for c in cons.values()):
+            break
+        try:
+            claims = _recheck(g, spec, seed)
+        except DesignInfeasibleError:
+            break
+        settle = _settling_record(g, spec, float(res.settling.get("warm_start", math.nan)), seed)
+        prov = dict(res.gains.provenance)
+        prov.update({"task": task.to_dict(), "line_search": {"lambda": lam, "from": {k: float(getattr(g0, k)) for k in target},
+                                                            "toward": target},
+                     "active_constraints": [n for n, c in cons.items() if c.active],
+                     "constraints": {n: c.to_dict() for n, c in cons.items()},
+                     "settling_s": {**dict(prov.get("settling_s", {})), "tuned_worst": max(settle["tuned"])}})
+        out.append(replace(res, gains=g.replace(provenance=prov), spec=spec, constraints=dict(cons), claims=claims,
+                           settling=settle))
+    return out
+
+
 def pareto_front(cands: Sequence[Candidate]) -> list[Candidate]:
     """The candidates no other one beats in both settling time (lower) and margin (higher), fastest first."""
     front = [c for c in cands
@@ -210,12 +264,16 @@ def pareto_front(cands: Sequence[Candidate]) -> list[Candidate]:
 
 
 def _laws(robot: RobotProfile, base: Task, cautions: Sequence[float], ladder: bool, objective: str,
-          say: Callable[[str], None]) -> tuple[list[tuple[float, TuneResult]], DesignInfeasibleError | None]:
-    """The law designs, one per caution: tuned at each caution, or (``ladder``) tuned at the smallest and
-    :func:`raise_caution` for the others (falling back to tuning where raising ``k`` breaks a constraint)."""
-    out: list[tuple[float, TuneResult]] = []
+          say: Callable[[str], None], line_search: bool = False) -> tuple[list[tuple[float, str, TuneResult]],
+                                                                           DesignInfeasibleError | None]:
+    """The law designs ``(caution, label, result)``: one per caution, tuned at each caution, or (``ladder``) tuned at
+    the smallest and :func:`raise_caution` for the others (falling back to tuning where raising ``k`` breaks a
+    constraint); with ``line_search`` also the laws of :func:`toward` from the smallest caution's design (label
+    ``-l<lambda>``), their ``k`` raised likewise."""
+    out: list[tuple[float, str, TuneResult]] = []
     last: DesignInfeasibleError | None = None
     first: TuneResult | None = None
+    line: list[TuneResult] = []
     for c in sorted(float(x) for x in cautions):
         res = raise_caution(first, c) if ladder and first is not None else None
         if res is None:
@@ -227,14 +285,23 @@ def _laws(robot: RobotProfile, base: Task, cautions: Sequence[float], ladder: bo
                 continue
         else:
             say(f"design: caution {c:g} (k raised on the caution-{first.spec.task.caution:g} law)" if first else "")
+        if first is None and line_search:
+            say(f"design: caution {c:g}, toward the trajectory sonar bound")
+            line = toward(res, robot)
         first = first or res
-        out.append((c, res))
+        out.append((c, "", res))
+        for lr in line:
+            lam = lr.gains.provenance["line_search"]["lambda"]
+            lc = lr if lr.spec.task.caution == c else raise_caution(lr, c)
+            if lc is not None:
+                out.append((c, f"-l{lam:g}", lc))
     return out, last
 
 
 def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: Sequence[float] = (0.4, 0.2),
                     d_maxes: Sequence[float] = (1.0,), pareto: bool = True, objective: str = "settling",
-                    ladder: bool = True, progress: Callable[[str], None] | None = None) -> list[Candidate]:
+                    ladder: bool = True, progress: Callable[[str], None] | None = None,
+                    line_search: bool = False) -> list[Candidate]:
     """Propose re-checked candidates for the campaign (see the module docstring).
 
     Parameters
@@ -257,6 +324,9 @@ def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: 
         caution directly.
     progress : callable, optional
         Called with a line of text per design.
+    line_search : bool
+        Add the laws of :func:`toward` (between the level-set design and the trajectory-bound design of the
+        smallest caution; default False). ``corridornav design`` adds them: the campaign decides among them.
 
     Returns
     -------
@@ -273,19 +343,23 @@ def tune_candidates(robot: RobotProfile, task: Task | None = None, *, cautions: 
     base = (load_task("paper-corridor") if task is None else task).replace(
         turn_authority=0.0, corner_bound=True, turn_rate_bound="tight")
     say = progress or (lambda _s: None)
-    laws, last = _laws(robot, base, cautions, ladder, objective, say)
+    laws, last = _laws(robot, base, cautions, ladder, objective, say, line_search)
     out: list[Candidate] = []
-    for c, res in laws:
+    for c, label, res in laws:
         for d in d_maxes:
             if d > robot.sonar.range_max:
                 continue
-            try:
-                cand = _candidate(res, float(d), f"tuned-{robot.name}-c{c:g}-d{d:g}", float(c))
-            except DesignInfeasibleError as exc:
-                last = exc
-                continue
-            if cand is not None:
-                out.append(cand)
+            # the paper's avoidance constants first (same settling: the tie goes to them); the laws of the line search
+            # with them only (filling the budget lost robots in every campaign measured, docs/tuning.md)
+            for fill in (False,) if label else (False, True):
+                try:
+                    cand = _candidate(res, float(d), f"tuned-{robot.name}-c{c:g}-d{d:g}{label}" + ("-fill" if fill else ""),
+                                      float(c), fill)
+                except DesignInfeasibleError as exc:
+                    last = exc
+                    continue
+                if cand is not None and not any(o.gains == cand.gains.replace(name=o.gains.name) for o in out):
+                    out.append(cand)
     if not out:
         if last is not None:
             raise last

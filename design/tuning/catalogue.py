@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from corridornav.analysis import law
 from corridornav.analysis.backend import NUMPY
 
@@ -209,10 +210,39 @@ def _check_forward(g: Any, spec: DesignSpec) -> ConstraintValue:
 
 
 def _check_sonar(g: Any, spec: DesignSpec) -> ConstraintValue:
+    if spec.task.sonar_bound == "trajectory":
+        ph = trajectory_heading_peak(g, spec)
+        return ConstraintValue("sonar_validity", ph, spec.validity_angle, spec.validity_angle - ph, spec.margins.sonar_validity,
+                               "rad", "sampled", f"largest |phi| along the sampled loop from {_GRID} x 3 envelope states: "
+                               f"{math.degrees(ph):.3f} deg against {math.degrees(spec.validity_angle):.3f} deg")
     ph = math.sqrt(2 * float(law.lyapunov(spec.x0, spec.phi0, g, NUMPY)))
     return ConstraintValue("sonar_validity", ph, spec.validity_angle, spec.validity_angle - ph, spec.margins.sonar_validity,
                            "rad", "numeric", f"sqrt(2 V(x0, phi0)) = {math.degrees(ph):.3f} deg against "
                            f"{math.degrees(spec.validity_angle):.3f} deg")
+
+
+#: Envelope states per heading row of the ``trajectory`` sonar bound (``x_tilde`` from 0 to ``x0``).
+_GRID = 17
+
+
+def trajectory_heading_peak(g: Any, spec: DesignSpec, duration: float = 60.0) -> float:
+    """Largest ``|phi|`` (rad) along the sampled loop (eq. 2 under zero-order hold at ``spec.dt``, exact
+    integration: :func:`corridornav.analysis.law.sampled_step`) over ``duration`` seconds from the envelope states
+    ``x_tilde`` in ``linspace(0, x0, 17)``, ``phi`` in ``(-phi0, 0, phi0)`` (both signs of ``x_tilde`` by the loop's
+    odd symmetry). A sampled bound: the paved invariant set certifies it where its cells reach."""
+    x = np.repeat(np.linspace(0.0, spec.x0, _GRID), 3)
+    p = np.tile(np.array([-spec.phi0, 0.0, spec.phi0]), _GRID)
+    peak = float(np.max(np.abs(p)))
+    for _ in range(math.ceil(duration / spec.dt)):
+        x, p = law.sampled_step(x, p, g, spec.dt, NUMPY)
+        peak = max(peak, float(np.max(np.abs(p))))
+    return peak
+
+
+def _cvx_sonar(f: Any, s: float) -> list[Any]:
+    if f.spec.task.sonar_bound == "trajectory":  # a path bound: the shooting stage imposes it
+        return []
+    return [f.g1 * f.b <= sonar_level(f.spec) + s]
 
 
 def _check_wall(g: Any, spec: DesignSpec) -> ConstraintValue:
@@ -273,6 +303,8 @@ def _cas_forward(f: CasadiForm) -> list[tuple[Any, float, float]]:
 def _cas_sonar(f: CasadiForm) -> list[tuple[Any, float, float]]:
     from corridornav.analysis.backend import CASADI
 
+    if f.spec.task.sonar_bound == "trajectory":  # the shooting's path constraints |phi_n| <= validity - margin
+        return []
     th = f.spec.validity_angle - f.spec.margins.sonar_validity - f.eps
     return [(law.lyapunov(f.spec.x0, f.spec.phi0, f.ns, CASADI.get()), -_INF, th * th / 2)]
 
@@ -342,7 +374,7 @@ CATALOGUE: tuple[Entry, ...] = (
                                                         f"k1 + {sp.u_d:g} k2")
                       + f" <= {turn_budget(sp)['wheel_speed']:.4g} rad/s")),
     Entry("forward_motion", "m/s", _check_forward, None, _cas_forward),
-    Entry("sonar_validity", "rad", _check_sonar, lambda f, s: [f.g1 * f.b <= sonar_level(f.spec) + s], _cas_sonar,
+    Entry("sonar_validity", "rad", _check_sonar, _cvx_sonar, _cas_sonar,
           lambda sp: max(sp.validity_angle**2 / 2, 1e-9), _relax_sonar,
           lambda sp: (f"the sonar validity ({math.degrees(sp.validity_angle):.3g} deg) caps the lateral gain k2 for an "
                       f"initial error of {sp.x0:.3g} m")),

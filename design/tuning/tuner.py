@@ -455,7 +455,9 @@ def _choose(candidates: list[tuple[str, GainSet]], spec: DesignSpec, objective: 
     raise DesignInfeasibleError(
         "Neither the CasADi design (Ipopt: " + ", ".join(r.status for r in runs) + ") nor the best convex slice "
         "satisfies every constraint when re-checked.", tuple(bad_all),
-        ("relax the margins of the failing constraints in the task",), {"failures": failures})
+        ("relax the margins of the failing constraints in the task",),
+        {"failures": failures, "gains": {src: {k: float(getattr(g, k)) for k in ("k1", "k2", "a1", "a2", "k")}
+                                         for src, g in candidates}})
 
 
 def _settling_record(g: GainSet, spec: DesignSpec, warm_settle: float, seed: int) -> dict[str, Any]:

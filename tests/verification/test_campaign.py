@@ -167,3 +167,14 @@ def test_verify_with_a_campaign_adds_the_claim():
     assert rep.campaign is not None and rep.campaign.n_runs == 2 and not rep.all_hold
     with pytest.raises(TypeError, match=r"verify\.campaign: expected a CampaignSpec, got int"):
         verify(load_gains("paper"), ROBOT, campaign=300)
+
+
+def test_narrowest_corner_of_the_campaign_maps():
+    from corridornav.verification.campaign import CampaignSpec, narrowest_corner
+
+    task = load_task("paper-corridor")
+    # the default maps: wall following at d_wall = 0.5 m is a 1.0 m corner, narrower than the corridors' corners
+    wall = load_scenario("paper-wall-following")
+    assert narrowest_corner(campaign_spec_for(task, ROBOT, runs=1)) == pytest.approx(2 * wall.d_wall)
+    assert narrowest_corner(CampaignSpec(runs=1, maps=("l-turn",))) == pytest.approx(load_scenario("l-turn").width)
+    assert narrowest_corner(CampaignSpec(runs=1, maps=("paper-corridor",))) is None  # a straight corridor has none

@@ -119,28 +119,31 @@ def test_spec_campaign_adapter_counts_what_run_campaign_counts():
     assert ev(g, 3) is not None and len(ev._done) == 1  # the second call is served from the stored result
 
 
-def test_candidate_failing_an_analytic_claim_is_dropped_before_its_campaign():
-    fake = FakeCampaign({"paper": Outcome(300, 2, 0.9), "slow": Outcome(300, 0, 0.99)})
+def test_candidate_failing_an_analytic_claim_is_dropped_after_its_campaign_qualifies():
+    fake = FakeCampaign({"paper": Outcome(300, 2, 0.9), "fast": Outcome(300, 0, 0.99), "slow": Outcome(300, 0, 0.99),
+                         "unsafe": Outcome(300, 5, 0.9)})
     screened = []
 
     def screen(g):
         screened.append(g.name)
         return ("certified_invariant_set fails (margin 0)",) if g.name == "fast" else ()
 
-    sel = select_design(_cands(("fast", 10.0), ("slow", 30.0)), load_gains("paper"), fake, screen=screen)
-    assert sel.chosen.name == "slow" and screened == ["fast", "slow"]
-    assert [n for n, _ in fake.calls] == ["paper", "slow"]  # "fast" never ran its campaign
-    dropped = sel.verdicts[0]
-    assert dropped.name == "fast" and dropped.runs == 0 and dropped.bound == 1.0 and not dropped.qualifies
-    assert dropped.reasons == ("dropped before the campaign: certified_invariant_set fails (margin 0)",)
+    sel = select_design(_cands(("unsafe", 5.0), ("fast", 10.0), ("slow", 30.0)), load_gains("paper"), fake, screen=screen)
+    assert sel.chosen.name == "slow" and screened == ["fast", "slow"]  # "unsafe" failed its campaign: never screened
+    assert [n for n, _ in fake.calls] == ["paper", "unsafe", "fast", "slow"]
+    dropped = sel.verdicts[1]
+    assert dropped.name == "fast" and dropped.runs == 300 and not dropped.qualifies
+    assert dropped.reasons == ("qualified in the campaign but an analytic claim fails: certified_invariant_set fails "
+                               "(margin 0)",)
 
 
 def test_every_candidate_dropped_says_why_and_how_to_relax():
-    fake = FakeCampaign({"paper": Outcome(300, 2, 0.9)})
-    with pytest.raises(DesignInfeasibleError, match=r"a \(10 s\): dropped before the campaign: corner_bound fails") as ei:
+    fake = FakeCampaign({"paper": Outcome(300, 2, 0.9), "a": Outcome(300, 0, 0.95)})
+    with pytest.raises(DesignInfeasibleError, match=r"a \(10 s\): qualified in the campaign but an analytic claim fails: "
+                                                    r"corner_bound fails") as ei:
         select_design(_cands(("a", 10.0)), load_gains("paper"), fake, screen=lambda g: ("corner_bound fails",))
     assert any("analytic claim" in r for r in ei.value.relax)
-    assert not any("campaign runs" in r for r in ei.value.relax)  # 0 runs is not "too few runs"
+    assert not any("campaign runs" in r for r in ei.value.relax)  # 300 runs are enough runs
 
 
 def test_where_failed_reads_failures_and_their_json_form():
@@ -149,3 +152,41 @@ def test_where_failed_reads_failures_and_their_json_form():
     h = replace(f, run=5, obstacle="footprint touched polygon[0] at (4.0, 0.1) m, heading 0 deg", phase="obstacle pass")
     assert where_failed([f, g.to_dict(), h]) == ("2 x footprint touched wall[2] (corner) in l-turn (l-turn~1), "
                                                  "1 x footprint touched polygon[0] (obstacle pass) in l-turn (l-turn~1)")
+
+
+def test_disqualified_stops_exactly_when_a_candidate_can_no_longer_qualify():
+    from types import SimpleNamespace
+
+    from corridornav.verification.selection import _disqualified
+
+    def recs(failed=0, short=0, ok=0):
+        return ([SimpleNamespace(failed=True, succeeded=False)] * failed
+                + [SimpleNamespace(failed=False, succeeded=False)] * short
+                + [SimpleNamespace(failed=False, succeeded=True)] * ok)
+
+    # the paper's 300 runs, all at the goal: one failure (bound 1.57 % > 1 %) or one run short of the goal rules it out
+    stop = _disqualified(Outcome(300, 0, 1.0), 0.01, 0.95)
+    assert not stop(recs(ok=299)) and stop(recs(failed=1)) and stop(recs(short=1, ok=20))
+    # 2 of the paper's runs short of the goal, a 10 % target (c_max = 25 at N = 300): two short runs are still fine
+    stop = _disqualified(Outcome(300, 0, 298 / 300), 0.10, 0.95)
+    assert not stop(recs(short=2, ok=100)) and stop(recs(short=3))
+    c_max = max(c for c in range(300) if clopper_pearson_upper(c, 300) <= 0.10)
+    assert not _disqualified(Outcome(300, 0, 0.5), 0.10, 0.95)(recs(failed=c_max))
+    assert _disqualified(Outcome(300, 0, 0.5), 0.10, 0.95)(recs(failed=c_max + 1))
+
+
+@pytest.mark.slow
+def test_run_campaigns_stop_gives_a_partial_result_that_is_a_prefix():
+    from corridornav.design import load_task
+    from corridornav.verification.campaign import campaign_spec_for, run_campaigns
+
+    from corridornav import load_robot
+
+    robot = load_robot("pioneer-2dx")
+    spec = campaign_spec_for(load_task("paper-corridor"), robot, runs=30, seed=4, maps=("paper-corridor", "l-turn"))
+    g = load_gains("paper")
+    [full] = run_campaigns([g], robot, spec, chunk=5)
+    [part] = run_campaigns([g], robot, spec, chunk=5, stop=lambda records: len(records) >= 10)
+    assert part.partial and not full.partial and part.n_runs == 10
+    by_index = {r.index: r for r in full.runs}
+    assert all(by_index[r.index] == r for r in part.runs)  # the same draws, the same outcomes

@@ -83,3 +83,31 @@ def test_evaluate_constraints_reads_the_catalogue():
     for name, c in out.items():
         ref = entry(name).check(g, SPEC)
         assert (c.value, c.limit, c.unit) == (ref.value, ref.limit, ref.unit) and c.unit == entry(name).unit
+
+
+def test_trajectory_sonar_bound_is_the_simulated_peak_and_below_the_level_set():
+    import math
+
+    from corridornav.analysis import law
+    from corridornav.analysis._io import ConfigError
+    from corridornav.analysis.backend import NUMPY
+
+    robot = load_robot("pioneer-2dx")
+    g = load_gains("paper")
+    base = load_task("paper-corridor")
+    level = evaluate_constraints(g, resolve_spec(robot, base))["sonar_validity"]
+    spec = resolve_spec(robot, base.replace(sonar_bound="trajectory"))
+    traj = evaluate_constraints(g, spec)["sonar_validity"]
+    # the worst envelope state, simulated here on its own: the grid's peak is at least its peak
+    x, p, peak = spec.x0, spec.phi0, abs(spec.phi0)
+    for _ in range(600):
+        x, p = law.sampled_step(x, p, g, spec.dt, NUMPY)
+        peak = max(peak, abs(float(p)))
+    assert traj.value >= peak - 1e-12 and traj.method == "sampled"
+    assert traj.value < level.value  # 3.3 deg against the level set's 13.9 deg for the paper's gains
+    assert math.degrees(level.value) == pytest.approx(13.9, abs=0.1)
+    # the trajectory form has no convex or CasADi constraint: the shooting's path bounds carry it
+    sonar = entry("sonar_validity")
+    assert sonar.cvxpy(SimpleNamespace(spec=spec), 0.0) == []
+    with pytest.raises(ConfigError, match=r"Task\.sonar_bound: expected 'level-set' or 'trajectory', got 'both'"):
+        base.replace(sonar_bound="both")

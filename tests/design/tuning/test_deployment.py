@@ -117,8 +117,12 @@ def test_tune_candidates_fill_the_turn_budget_and_pass_their_checks():
     from corridornav.analysis import check_turn_rate_limit
     from corridornav.design.tuning.candidates import tune_candidates
 
-    cands = tune_candidates(ROBOT, cautions=(0.2,), d_maxes=(1.0, 1.5), pareto=False)
-    assert [c.settings["d_max"] for c in cands] == [1.0, 1.5] or len(cands) == 2
+    every = tune_candidates(ROBOT, cautions=(0.2,), d_maxes=(1.0, 1.5), pareto=False)
+    cands = [c for c in every if c.settings["fill"]]
+    assert sorted(c.settings["d_max"] for c in cands) == [1.0, 1.5]
+    for c in every:  # the paper's avoidance constants where they fit, scaled down only where they do not
+        if not c.settings["fill"]:
+            assert c.gains.k_psi <= 1.0 and c.gains.gamma <= 0.1 and c.holds
     paper_settle = 56.2
     for c in cands:
         assert c.holds and {"corner", "swerve", "turn_rate"} <= set(c.constraints)
@@ -136,7 +140,8 @@ def test_caution_ladder_raises_k_on_one_law_and_rechecks():
     from corridornav.design.tuning.candidates import raise_caution, tune_candidates
     from corridornav.design.tuning.constraints import A2_RANGE
 
-    lo, hi = tune_candidates(ROBOT, cautions=(0.4, 0.2), d_maxes=(1.0,), pareto=False)  # fastest first
+    lo, hi = [c for c in tune_candidates(ROBOT, cautions=(0.4, 0.2), d_maxes=(1.0,), pareto=False)  # fastest first
+              if c.settings["fill"]]
     assert (lo.settings["caution"], hi.settings["caution"]) == (0.2, 0.4)
     for key in ("k1", "k2", "a1", "a2"):  # one law, only k of eq. (9) raised
         assert getattr(lo.gains, key) == getattr(hi.gains, key)
@@ -150,3 +155,16 @@ def test_caution_ladder_raises_k_on_one_law_and_rechecks():
     assert hi.tune.spec.task.caution == 0.4 and hi.tune.settling["tuned"] == [hi.settling]
     # forward motion (k x_op <= (1 - m) u_d) refuses a caution of 0.99: no candidate, not a silent clip
     assert raise_caution(lo.tune, 0.99) is None
+
+
+def test_fit_avoidance_keeps_the_paper_constants_where_they_fit():
+    from corridornav.design.tuning.candidates import fit_avoidance
+    from corridornav.design.tuning.constraints import resolve_spec
+
+    spec = resolve_spec(ROBOT, load_task("paper-corridor").replace(turn_rate_bound="tight"))
+    law = load_gains("paper").replace(k1=0.3, a1=2.0)  # a small heading term: budget to spare
+    kept, filled = fit_avoidance(law, spec, 1.0, fill=False), fit_avoidance(law, spec, 1.0, fill=True)
+    assert (kept.k_psi, kept.gamma) == (1.0, 0.1)
+    assert filled.k_psi > 1.0 and math.isclose(filled.gamma / filled.k_psi, 0.1)
+    greedy = load_gains("paper").replace(k1=1.0, a1=1.0)  # leaves less than the paper's 0.542 rad/s
+    assert fit_avoidance(greedy, spec, 1.0, fill=False).k_psi < 1.0
