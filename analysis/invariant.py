@@ -762,7 +762,8 @@ def _envelope_in_sampled_set(gains: Any, limits: Limits, envelope: tuple[float, 
     if x0 <= xc:
         return {**out, "holds": True, "seconds": time.perf_counter() - t0}
     if phi0 > 0 or xc <= 0:
-        out["note"] = "the envelope leaves the certified cells away from the phi = 0 segment"
+        out["note"] = (f"no certified cell covers x_tilde = 0, |phi| <= {phi0:.4g} rad" if xc <= 0 else
+                       f"the certified cells reach x_tilde = {xc:.4g} m at |phi| <= {phi0:.4g} rad, short of {x0:.4g} m")
         return {**out, "seconds": time.perf_counter() - t0}
     A = ARB.get()
     edges = np.linspace(xc, x0, pieces + 1)

@@ -259,3 +259,37 @@ def test_random_states_converge_in_the_sampled_loop(designs, limits, name):
     assert worst_x <= limits.clearance and worst_p <= limits.validity_angle
     assert np.max(np.hypot(x, p)) < 0.02
     assert math.isfinite(worst_x)
+
+
+@pytest.mark.slow
+def test_envelope_in_sampled_set_certifies_and_refuses():
+    from corridornav.analysis.invariant import envelope_in_sampled_set
+    from corridornav.analysis.region import check_certified_region
+
+    lim = load_robot("pioneer-2dx").limits(1.40)
+    env = (lim.clearance, 0.0)
+    strong = load_gains("paper").replace(k2=0.5679, a2=0.3512, k1=0.6029, a1=1.01, k=0.2936)  # a line-search law
+    # its level set stops short of the envelope; the paving (Pioneer rectangle) covers it
+    assert check_certified_region(strong, lim).evidence["x_extent"] < lim.clearance
+    r = envelope_in_sampled_set(strong, lim, env)
+    assert r["holds"] and r["x_certified_by_cells"] >= lim.clearance
+    claim = check_certified_region(strong, lim, env)
+    assert claim.holds and "paved invariant set" in claim.method and claim.evidence["envelope_by_paving"]["holds"]
+    # what it must refuse: the shooting design that breaks the sonar validity along its trajectories ...
+    wild = load_gains("paper").replace(k1=0.43, a1=0.39, k2=3.24, a2=0.88, k=0.1468)
+    r = envelope_in_sampled_set(wild, lim, env)
+    assert not r["holds"] and "no certified cell" in r["note"]
+    assert not check_certified_region(wild, lim, env).holds
+    # ... and a heading envelope at the wall clearance (the robot may face the wall there)
+    r = envelope_in_sampled_set(load_gains("paper"), lim, (lim.clearance, 0.2))
+    assert not r["holds"] and "short of" in r["note"]
+
+
+def test_tangent_segment_first_period_turns_inward():
+    # the lemma behind the phi = 0 segment at the wall clearance: from (x, 0), x > 0, omega < 0 and x(t) <= x
+    g = load_gains("paper")
+    for x in np.linspace(0.01, 0.45, 12):
+        u, w = law.law(x, 0.0, g, NUMPY)
+        assert u > 0 and w < 0
+        for t in np.linspace(0.0, 0.1, 11):
+            assert x + t * u * math.sin(w * t / 2) * np.sinc(w * t / 2 / math.pi) <= x

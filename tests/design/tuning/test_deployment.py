@@ -168,3 +168,31 @@ def test_fit_avoidance_keeps_the_paper_constants_where_they_fit():
     assert filled.k_psi > 1.0 and math.isclose(filled.gamma / filled.k_psi, 0.1)
     greedy = load_gains("paper").replace(k1=1.0, a1=1.0)  # leaves less than the paper's 0.542 rad/s
     assert fit_avoidance(greedy, spec, 1.0, fill=False).k_psi < 1.0
+
+
+@pytest.mark.slow
+def test_line_search_toward_the_trajectory_bound_is_faster_checked_and_stops_at_a_failure():
+    from corridornav.design import tune_gains
+    from corridornav.design.tuning.candidates import LINE_STEPS, toward
+    from corridornav.design.tuning.constraints import evaluate_constraints
+
+    base = load_task("paper-corridor").replace(turn_authority=0.0, corner_bound=True, turn_rate_bound="tight",
+                                               corner_width=1.0, caution=0.2)
+    res = tune_gains(ROBOT, base)
+    line = toward(res, ROBOT)
+    lams = [r.gains.provenance["line_search"]["lambda"] for r in line]
+    assert lams == list(LINE_STEPS[:len(lams)]) and 1 <= len(lams) < len(LINE_STEPS)
+    settle = [max(r.settling["tuned"]) for r in line]
+    assert all(b < a for a, b in zip([max(res.settling["tuned"])] + settle, settle))  # faster along the line
+    assert settle[-1] < 53.2 / 2  # twice as fast as the paper's gains in the ideal loop
+    for r in line:
+        assert r.spec.task.sonar_bound == "trajectory" and all(c.holds for c in r.constraints.values())
+        assert r.constraints["sonar_validity"].method == "sampled"
+        region = next(c for c in r.claims if c.id == "certified_region")
+        assert region.holds and "paved invariant set" in region.method  # the level set alone no longer covers it
+    # the next step fails a named constraint (the search stopped there, it did not skip it)
+    nxt = LINE_STEPS[len(lams)]
+    star = line[-1].gains.provenance["line_search"]["toward"]
+    g0 = res.gains
+    g = g0.replace(**{k: float(getattr(g0, k)) + nxt * (v - float(getattr(g0, k))) for k, v in star.items()})
+    assert not all(c.holds for c in evaluate_constraints(g, line[-1].spec).values())
