@@ -183,7 +183,7 @@ def test_line_search_toward_the_trajectory_bound_is_faster_checked_and_stops_at_
     lams = [r.gains.provenance["line_search"]["lambda"] for r in line]
     assert lams == list(LINE_STEPS[:len(lams)]) and 1 <= len(lams) < len(LINE_STEPS)
     settle = [max(r.settling["tuned"]) for r in line]
-    assert all(b < a for a, b in zip([max(res.settling["tuned"])] + settle, settle))  # faster along the line
+    assert all(b < a for a, b in zip([max(res.settling["tuned"]), *settle[:-1]], settle, strict=True))  # faster
     assert settle[-1] < 53.2 / 2  # twice as fast as the paper's gains in the ideal loop
     for r in line:
         assert r.spec.task.sonar_bound == "trajectory" and all(c.holds for c in r.constraints.values())
