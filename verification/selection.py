@@ -233,13 +233,16 @@ def _disqualified(paper: CampaignOutcome, target: float, confidence: float) -> C
     Clopper-Pearson bound over the paper's ``N`` runs is within ``target``) and at most as many runs short of the
     goal as the paper's gains (the same draws, so the same ``N``). Either count only grows with more runs and the
     bound only falls with ``N``, so a campaign stopped there could not have qualified: the partial verdict is the
-    full one.
+    full one. When no count qualifies at ``N`` (too few runs for the target) nothing stops: the campaign is then
+    evidence, not a decision.
     """
     n = int(paper.n_runs)
     c_max = -1
     while c_max + 1 <= n and clopper_pearson_upper(c_max + 1, n, confidence) <= target:
         c_max += 1
     short_max = n - round(paper.success_rate * n)
+    if c_max < 0:  # no campaign of N runs can show the target: nothing to decide early, run it in full as evidence
+        return lambda records: False
 
     def stop(records: Sequence[Any]) -> bool:
         failed = sum(1 for r in records if r.failed)

@@ -173,6 +173,8 @@ def test_disqualified_stops_exactly_when_a_candidate_can_no_longer_qualify():
     c_max = max(c for c in range(300) if clopper_pearson_upper(c, 300) <= 0.10)
     assert not _disqualified(Outcome(300, 0, 0.5), 0.10, 0.95)(recs(failed=c_max))
     assert _disqualified(Outcome(300, 0, 0.5), 0.10, 0.95)(recs(failed=c_max + 1))
+    # 100 runs cannot show 1 % (299 needed): no early decision, the campaign runs in full as evidence
+    assert not _disqualified(Outcome(100, 0, 1.0), 0.01, 0.95)(recs(failed=5, short=5))
 
 
 @pytest.mark.slow
