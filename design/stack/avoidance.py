@@ -55,7 +55,8 @@ from corridornav.analysis.law import avoidance_turn_rate
 
 from ..robot import SonarRing
 
-__all__ = ["POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSelector", "force_magnitude", "free_gaps", "impedance_step"]
+__all__ = ["POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSelector", "force_magnitude", "free_gaps", "impedance_step",
+           "swing_hits"]
 
 #: ``free-space``: side by the wider clear gap, obstacle remembered until passed (default);
 #: ``legacy``: side latched from ``sign(f_r)`` of the first echo, no memory (the first build's).
@@ -178,6 +179,8 @@ class AvoidanceSettings:
     slow_range: float | None = 0.5
     stop_range: float = 0.05
     stuck_time: float = 1.5
+    swing_margin: float | None = 0.05
+    target_speed: bool = False
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -193,6 +196,12 @@ class AvoidanceSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
+        if not isinstance(self.target_speed, bool):
+            raise TypeError(f"AvoidanceSettings.target_speed: expected a bool, got {self.target_speed!r}")
+        if self.swing_margin is not None and not (isinstance(self.swing_margin, (int, float))
+                                                   and math.isfinite(self.swing_margin) and self.swing_margin >= 0):
+            raise ValueError(f"AvoidanceSettings.swing_margin: expected None or a non-negative number in m, "
+                             f"got {self.swing_margin!r}")
         if self.slow_range is not None and not (isinstance(self.slow_range, (int, float))
                                                  and math.isfinite(self.slow_range) and self.slow_range > self.stop_range):
             raise ValueError(f"AvoidanceSettings.slow_range: expected None or a distance in m above stop_range "
@@ -239,6 +248,48 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     gl = np.minimum(left, c[:, 0]) - y_hi
     gr = y_lo - np.maximum(right, -c[:, 1])
     return np.where(has, gl, 0.0), np.where(has, gr, 0.0)
+
+
+def swing_hits(px: np.ndarray, py: np.ndarray, surf: np.ndarray, theta: np.ndarray, front: float, rear: float,
+               half_width: float, margin: float, samples: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Would turning on the spot by ``theta`` sweep the footprint over a surface point beside it?
+
+    The footprint is the rectangle ``-rear <= x <= front``, ``|y| <= half_width`` about the rotation
+    centre (robot frame). Turning by ``+theta`` (left) moves a world-fixed point ``p`` to
+    ``R(-theta) p`` in the robot frame, turning right to ``R(theta) p``; the sweep is sampled at
+    ``theta k / samples``, ``k = 1..samples``. Only points outside the rectangle grown by ``margin``
+    count (a point already that close is being passed and is no reason to refuse a turn away from
+    it), and only those beside the body (``-rear <= x <= front``).
+
+    Parameters
+    ----------
+    px, py : ndarray, shape (N, M), m
+        Surface points in the robot frame.
+    surf : ndarray, shape (N, M), bool
+        Which points are real surfaces.
+    theta : ndarray, shape (N,), rad
+        The turn's magnitude (``>= 0``).
+    front, rear, half_width, margin : float, m
+    samples : int
+
+    Returns
+    -------
+    hit_left, hit_right : ndarray, shape (N,), bool
+        Turning left (right) by ``theta`` brings some point within ``margin`` of the footprint.
+    """
+    x_hi, x_lo, y_hi = front + margin, -rear - margin, half_width + margin
+    beside = surf & (px >= -rear) & (px <= front) & ~((px <= x_hi) & (px >= x_lo) & (np.abs(py) <= y_hi))
+    hit_l = np.zeros(px.shape[0], dtype=bool)
+    hit_r = np.zeros(px.shape[0], dtype=bool)
+    for k in range(1, samples + 1):
+        th = (np.asarray(theta, dtype=float) * k / samples)[:, None]
+        c, s = np.cos(th), np.sin(th)
+        for sign, hit in ((1.0, hit_l), (-1.0, hit_r)):
+            qx = c * px + sign * s * py
+            qy = -sign * s * px + c * py
+            inside = beside & (qx <= x_hi) & (qx >= x_lo) & (np.abs(qy) <= y_hi)
+            hit |= inside.any(axis=1)
+    return hit_l, hit_r
 
 
 def _move_points(px: np.ndarray, py: np.ndarray, u: np.ndarray, w: np.ndarray,
@@ -437,7 +488,8 @@ class Avoidance:
             f_r = -(f * self._sin[None, :]).sum(axis=1)
             self._legacy_side(f_t, f_r, tie)
             extra: dict[str, np.ndarray] = {"remembered": np.zeros(n, dtype=bool), "gap_left": np.zeros(n),
-                                            "gap_right": np.zeros(n), "speed": np.ones(n)}
+                                            "gap_right": np.zeros(n), "speed": np.ones(n),
+                                            "swing_refused": np.zeros(n, dtype=bool)}
         else:
             f_t, f_r, extra = self._free_space(r, obst, f, tie, dt, motion, force, bounds)
         self.x_a = impedance_step(self.x_a, f_t, g, dt)
@@ -466,9 +518,10 @@ class Avoidance:
         rows = np.flatnonzero(self._mem.any(axis=1) | seen.any(axis=1) | obst.any(axis=1))
         f_t, f_r, gl, gr, speed = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)
         virt_any, near_any, front_any = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        hit_l, hit_r = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         if rows.size:
             (f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], front_any[rows],
-             speed[rows]) = self._forces_and_gaps(
+             speed[rows], hit_l[rows], hit_r[rows]) = self._forces_and_gaps(
                 rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds)
         h = st.gap_hysteresis
         # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
@@ -484,6 +537,9 @@ class Avoidance:
         fits = 2.0 * self._lane
         blocked = (self.side != 0) & (g_cur < fits) & (g_oth >= fits) & (g_oth > g_cur + h) & episode & front_any
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
+        # no flip whose turn would swing the footprint (the rear overhang) into a surface beside the body
+        refused = (self.side != 0) & (side == -self.side) & np.where(side > 0, hit_l, hit_r)
+        side = np.where(refused, self.side, side)
         # held by the governor before a face for stuck_time: the gaps beside it are not seen (specular faces,
         # surfaces beside the robot entering and leaving the window as it turns), so the side goes toward the
         # corridor's room (the tie-break: the centre line, or away from the followed wall) and stays
@@ -498,7 +554,8 @@ class Avoidance:
         done = ~episode & (self.x_a <= st.relatch * g.a / g.K)
         self.side = np.where(done, 0.0, side)
         self._committed &= ~done
-        return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr, "speed": speed}
+        return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr, "speed": speed,
+                          "swing_refused": refused}
 
     def _forces_and_gaps(self, rows: np.ndarray, r: np.ndarray, obst: np.ndarray, f: np.ndarray, seen: np.ndarray, dt: float,
                          motion: tuple[np.ndarray, np.ndarray] | None, bounds: np.ndarray | None) -> tuple[np.ndarray, ...]:
@@ -535,8 +592,13 @@ class Avoidance:
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
         gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
+        if st.swing_margin is None:
+            hit_l = hit_r = np.zeros(len(rows), dtype=bool)
+        else:
+            hit_l, hit_r = swing_hits(px, py, surf, 2.0 * self.x_a[rows], self.front, self.rear, self.half_width,
+                                      float(st.swing_margin))
         return (f_t, f_r, gl, gr, np.asarray(virt.any(axis=1)), np.asarray(near.any(axis=1)), np.asarray(ob.any(axis=1)),
-                self._governor(px, py, ob, extent))
+                self._governor(px, py, ob, extent), hit_l, hit_r)
 
     def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray, extent: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         """The speed factor of ``settings.slow_range`` from obstacle points ``(px, py)`` (robot frame, m), (N,).

@@ -188,7 +188,7 @@ class Controller:
         x_use = np.asarray(obs.true_state, dtype=float).copy() if self.state_source == "true" else est.x
         u, w = self._law(x_use)
         av = self._avoidance(np.asarray(obs.ranges, dtype=float).reshape(self.n, -1), x_use, est, obs, dt)
-        u_c = u * np.cos(av["psi"]) * av["speed"]  # eq. (15)'s u cos(psi), and the governor (docs/controller.md)
+        u_c = self._speed(u, x_use, av)
         w_c = w + av["omega_p"]
         u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
         info = self._info(est, x_use, av, u_c, w_c, obs)
@@ -204,13 +204,29 @@ class Controller:
         return law_commands(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), g.k1, g.k2, g.a1, g.a2, g.k,
                             g.u_d)
 
+    def _speed(self, u: np.ndarray, x: np.ndarray, av: dict[str, np.ndarray]) -> np.ndarray:
+        """Eq. (15)'s ``u cos(psi)`` and the governor's factor (docs/controller.md), shape (N,), m/s.
+
+        While the avoidance holds ``psi != 0`` and ``AvoidanceSettings.target_speed`` is on, ``u`` is the
+        speed along the rotated target, ``max(u_d - k |x_tilde|, 0) cos(psi)``, not eq. (9)'s speed along
+        the corridor, ``max(u_d - k |x_tilde|, 0) max(cos(phi), 0) cos(psi)``: a robot turned away from the
+        corridor's direction by an obstacle (``|phi| >= 90 deg`` in a pocket) would otherwise get
+        ``u = 0`` and only turn on the spot. ``u >= 0`` either way (the Lyapunov argument's condition).
+        """
+        psi = av["psi"]
+        if self.avoid.settings.target_speed and self.avoid.settings.policy == "free-space":
+            g = self.gains
+            along = np.maximum(g.u_d - g.k * np.abs(x[:, 0]), 0.0)
+            u = np.where(psi != 0.0, along, u)
+        return u * np.cos(psi) * av["speed"]
+
     def _avoidance(self, r: np.ndarray, x_use: np.ndarray, est: Estimate, obs: Observation, dt: float) -> dict[str, np.ndarray]:
         """Eqs. (11)-(15): away from a followed wall (toward its side once it ended), toward the branch after a junction."""
         n = self.n
         if not self.use_avoidance:
             z0 = np.zeros(n)
             return {"psi": z0, "omega_p": z0, "x_a": z0, "f_t": z0, "f_r": z0, "speed": np.ones(n), "obstacle": np.zeros(n, bool),
-                    "remembered": np.zeros(n, bool), "gap_left": z0, "gap_right": z0}
+                    "remembered": np.zeros(n, bool), "gap_left": z0, "gap_right": z0, "swing_refused": np.zeros(n, bool)}
         from .odometry import body_velocity
 
         u_m, w_m = body_velocity(np.asarray(obs.wheel_speeds, dtype=float).reshape(n, 2), self.robot.track_width)
