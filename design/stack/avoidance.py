@@ -160,6 +160,22 @@ class AvoidanceSettings:
         followed wall: where the corridor has room) and kept for the episode. Turning on the spot
         before a face, the gaps change with the heading (a surface beside the robot enters and leaves
         the window), and the blocked-side flip turned the robot back and forth until the run's end.
+    swing_margin : float or None, m
+        ``free-space``: a side flip is refused while turning the footprint on the spot toward the new
+        side, by the flip's change of the target's direction (``2 x_a``), would bring a surface point
+        beside the body within this margin (default 0.05 m) of the footprint
+        (:func:`swing_hits`): turning right swings the rear overhang (0.30 m on a Pioneer) to the
+        left, into a pillar being passed there. ``None``: off.
+    contact_depth, contact_lateral : float, m
+        ``free-space``: the wall-contact test of :func:`free_gaps` (defaults 0.2 m and 0.1 m; the
+        estimate's wall bounds are needed, so corridor mode only): a surface point at the obstacle's
+        depth whose extent meets the wall bound closes the gap on that side. ``contact_depth=None``:
+        off.
+    target_speed : bool
+        ``free-space``: while ``psi != 0`` the :class:`~corridornav.design.stack.controller.Controller`
+        drives at the speed along the rotated target, ``max(u_d - k |x_tilde|, 0) cos(psi)``,
+        instead of eq. (9)'s ``u`` (which carries ``cos(phi)``, zero once an obstacle has turned the
+        robot 90 deg from the corridor). Default False (measured: docs/controller.md).
     """
 
     policy: str = "free-space"
@@ -180,6 +196,8 @@ class AvoidanceSettings:
     stop_range: float = 0.05
     stuck_time: float = 1.5
     swing_margin: float | None = 0.05
+    contact_depth: float | None = None
+    contact_lateral: float = 0.1
     target_speed: bool = False
 
     def __post_init__(self) -> None:
@@ -189,13 +207,17 @@ class AvoidanceSettings:
             raise ValueError(f"Avoidance.lane: expected a positive half-width in m, got {self.lane!r}")
         if not (0 < self.sector <= math.pi):
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
-        units = (("lane_margin", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"),
+        units = (("lane_margin", "m"), ("contact_lateral", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"),
                  ("memory_time", "s"), ("memory_range", "m"), ("pass_margin", "m"), ("same_target", "m"),
                  ("stuck_time", "s"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1"))
         for name, unit in units:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
+        if self.contact_depth is not None and not (isinstance(self.contact_depth, (int, float))
+                                                    and math.isfinite(self.contact_depth) and self.contact_depth >= 0):
+            raise ValueError(f"AvoidanceSettings.contact_depth: expected None or a non-negative number in m, "
+                             f"got {self.contact_depth!r}")
         if not isinstance(self.target_speed, bool):
             raise TypeError(f"AvoidanceSettings.target_speed: expected a bool, got {self.target_speed!r}")
         if self.swing_margin is not None and not (isinstance(self.swing_margin, (int, float))
@@ -209,7 +231,8 @@ class AvoidanceSettings:
 
 
 def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.ndarray, rear: float, ahead: float,
-              cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+              cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None,
+              contact: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Clear width beside the obstacle on its left and right, robot frame.
 
     Parameters
@@ -229,12 +252,20 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     extent : (ndarray, ndarray), shape (N, M) each, m, optional
         Lowest and highest ``ey`` each point may have (a sonar echo is known only within its
         transducer's sensitive cone); the obstacle spans these. Default: ``ey`` for both.
+    contact : (float, float), m, optional
+        ``(depth, lateral)`` tolerances of the wall-contact test: a side whose wall bound (``cap``) is
+        met, within ``lateral``, by the extent of a surface point at the obstacle's depth (its ``ex``
+        within ``depth`` of the obstacle's points' ``ex`` range) has no gap (0). That echo is the
+        concave corner where the obstacle's face meets the wall (concave corners retro-reflect;
+        Kuc & Siegel 1987, Leonard & Durrant-Whyte 1992), while the face beyond the part seen
+        square gives no echo at a slant: a cabinet against the wall otherwise looks like a gap
+        between its seen end and the wall. Default: no test.
 
     Returns
     -------
     gap_left, gap_right : ndarray, shape (N,), m
         ``min(ey of surfaces left of the obstacle) - max(obstacle ey)`` and the mirror on the right;
-        0 where the robot has no obstacle.
+        0 where the robot has no obstacle (or, with ``contact``, where the obstacle meets the wall).
     """
     has = obstacle.any(axis=1)
     lo, hi = (ey, ey) if extent is None else extent
@@ -247,6 +278,14 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     c = np.broadcast_to(np.asarray(cap, dtype=float), (ex.shape[0], 2)) if np.ndim(cap) else np.full((ex.shape[0], 2), cap)
     gl = np.minimum(left, c[:, 0]) - y_hi
     gr = y_lo - np.maximum(right, -c[:, 1])
+    if contact is not None:
+        depth, lateral = contact
+        x_near = np.where(obstacle, ex, np.inf).min(axis=1, initial=np.inf)
+        at_depth = echo & ~obstacle & (ex >= (x_near - depth)[:, None]) & (ex <= (x_far - ahead + depth)[:, None])
+        touch_l = (at_depth & (ey > y_hi[:, None]) & (hi >= (c[:, 0] - lateral)[:, None])).any(axis=1)
+        touch_r = (at_depth & (ey < y_lo[:, None]) & (lo <= (lateral - c[:, 1])[:, None])).any(axis=1)
+        gl = np.where(touch_l, 0.0, gl)
+        gr = np.where(touch_r, 0.0, gr)
     return np.where(has, gl, 0.0), np.where(has, gr, 0.0)
 
 
@@ -591,7 +630,8 @@ class Avoidance:
         ob = np.concatenate([obst & (ex > self.front), near & ahead], axis=1)
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
-        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
+        contact = None if st.contact_depth is None or bounds is None else (float(st.contact_depth), float(st.contact_lateral))
+        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact)
         if st.swing_margin is None:
             hit_l = hit_r = np.zeros(len(rows), dtype=bool)
         else:

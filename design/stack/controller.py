@@ -188,7 +188,7 @@ class Controller:
         x_use = np.asarray(obs.true_state, dtype=float).copy() if self.state_source == "true" else est.x
         u, w = self._law(x_use)
         av = self._avoidance(np.asarray(obs.ranges, dtype=float).reshape(self.n, -1), x_use, est, obs, dt)
-        u_c = self._speed(u, x_use, av)
+        u_c = self._speed(u, x_use, av, est)
         w_c = w + av["omega_p"]
         u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
         info = self._info(est, x_use, av, u_c, w_c, obs)
@@ -204,7 +204,7 @@ class Controller:
         return law_commands(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), g.k1, g.k2, g.a1, g.a2, g.k,
                             g.u_d)
 
-    def _speed(self, u: np.ndarray, x: np.ndarray, av: dict[str, np.ndarray]) -> np.ndarray:
+    def _speed(self, u: np.ndarray, x: np.ndarray, av: dict[str, np.ndarray], est: Estimate) -> np.ndarray:
         """Eq. (15)'s ``u cos(psi)`` and the governor's factor (docs/controller.md), shape (N,), m/s.
 
         While the avoidance holds ``psi != 0`` and ``AvoidanceSettings.target_speed`` is on, ``u`` is the
@@ -217,7 +217,10 @@ class Controller:
         if self.avoid.settings.target_speed and self.avoid.settings.policy == "free-space":
             g = self.gains
             along = np.maximum(g.u_d - g.k * np.abs(x[:, 0]), 0.0)
-            u = np.where(psi != 0.0, along, u)
+            # only about an obstacle in corridor mode: a turn the avoidance makes at a corner or junction, or in
+            # a wall mode, is the law's to slow down (measured: docs/controller.md)
+            obstacle_turn = (psi != 0.0) & (est.turn == 0) & (self.mode is Mode.CORRIDOR)
+            u = np.where(obstacle_turn, along, u)
         return u * np.cos(psi) * av["speed"]
 
     def _avoidance(self, r: np.ndarray, x_use: np.ndarray, est: Estimate, obs: Observation, dt: float) -> dict[str, np.ndarray]:
