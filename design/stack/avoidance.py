@@ -198,6 +198,7 @@ class AvoidanceSettings:
     swing_margin: float | None = 0.05
     contact_depth: float | None = None
     contact_lateral: float = 0.1
+    keep_near: bool = True
     target_speed: bool = False
 
     def __post_init__(self) -> None:
@@ -218,8 +219,9 @@ class AvoidanceSettings:
                                                     and math.isfinite(self.contact_depth) and self.contact_depth >= 0):
             raise ValueError(f"AvoidanceSettings.contact_depth: expected None or a non-negative number in m, "
                              f"got {self.contact_depth!r}")
-        if not isinstance(self.target_speed, bool):
-            raise TypeError(f"AvoidanceSettings.target_speed: expected a bool, got {self.target_speed!r}")
+        for name in ("target_speed", "keep_near"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"AvoidanceSettings.{name}: expected a bool, got {getattr(self, name)!r}")
         if self.swing_margin is not None and not (isinstance(self.swing_margin, (int, float))
                                                    and math.isfinite(self.swing_margin) and self.swing_margin >= 0):
             raise ValueError(f"AvoidanceSettings.swing_margin: expected None or a non-negative number in m, "
@@ -557,15 +559,21 @@ class Avoidance:
         rows = np.flatnonzero(self._mem.any(axis=1) | seen.any(axis=1) | obst.any(axis=1))
         f_t, f_r, gl, gr, speed = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)
         virt_any, near_any, front_any = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        hit_l, hit_r = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        hit_l, hit_r, near_side = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n)
         if rows.size:
             (f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], front_any[rows],
-             speed[rows], hit_l[rows], hit_r[rows]) = self._forces_and_gaps(
+             speed[rows], hit_l[rows], hit_r[rows], near_side[rows]) = self._forces_and_gaps(
                 rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds)
         h = st.gap_hysteresis
         # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
         even = np.where(np.abs(f_r) > self.tie * f_t, np.sign(f_r), tie)
         by_gap = np.where(gl > gr + h, 1.0, np.where(gr > gl + h, -1.0, even))
+        fits = 2.0 * self._lane
+        if st.keep_near:
+            # an obstacle wholly on one side of the robot's axis is passed on the robot's side when that gap fits:
+            # the wider gap beyond it is reached only by crossing in front of it
+            near_fits = ((near_side > 0) & (gl >= fits + h)) | ((near_side < 0) & (gr >= fits + h))
+            by_gap = np.where(near_fits, near_side, by_gap)
         episode = near_any | (f_t > 0)
         # the side is (re)decided only about an obstacle ahead of the front edge (one beside the body is being passed)
         deciding = episode & front_any & ((self.side == 0) | (self.x_a <= st.decide * g.a / g.K))
@@ -573,7 +581,6 @@ class Avoidance:
         g_cur = np.where(self.side > 0, gl, gr)
         g_oth = np.where(self.side > 0, gr, gl)
         # (only toward a gap the robot fits through: flipping between two narrow gaps reverses psi back and forth)
-        fits = 2.0 * self._lane
         blocked = (self.side != 0) & (g_cur < fits) & (g_oth >= fits) & (g_oth > g_cur + h) & episode & front_any
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
         # no flip whose turn would swing the footprint (the rear overhang) into a surface beside the body
@@ -632,13 +639,24 @@ class Avoidance:
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
         contact = None if st.contact_depth is None or bounds is None else (float(st.contact_depth), float(st.contact_lateral))
         gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact)
+        # the side of the robot's axis the whole obstacle (its points' lateral extents) is on: +1 right of it (the
+        # robot is on its left), -1 left of it, 0 where it straddles the axis
+        o_hi = np.where(ob, extent[1], -np.inf).max(axis=1, initial=-np.inf)
+        o_lo = np.where(ob, extent[0], np.inf).min(axis=1, initial=np.inf)
+        near_side = np.where(ob.any(axis=1) & (o_hi < 0.0), 1.0, np.where(ob.any(axis=1) & (o_lo > 0.0), -1.0, 0.0))
+        # ... and whether crossing in front of it to its far side is out of reach: the lateral shift that takes
+        # (the footprint's far edge past the obstacle's far extent) exceeds what the swerve's largest heading,
+        # psi_max = a/K, gains over the distance left before the footprint's front meets it
+        shift = self.half_width + np.where(near_side > 0, -o_lo, o_hi)
+        room = np.where(ob, px, np.inf).min(axis=1, initial=np.inf) - self.front
+        near_side = np.where(np.maximum(room, 0.0) * math.tan(min(g.a / g.K, 1.5)) < shift, near_side, 0.0)
         if st.swing_margin is None:
             hit_l = hit_r = np.zeros(len(rows), dtype=bool)
         else:
             hit_l, hit_r = swing_hits(px, py, surf, 2.0 * self.x_a[rows], self.front, self.rear, self.half_width,
                                       float(st.swing_margin))
         return (f_t, f_r, gl, gr, np.asarray(virt.any(axis=1)), np.asarray(near.any(axis=1)), np.asarray(ob.any(axis=1)),
-                self._governor(px, py, ob, extent), hit_l, hit_r)
+                self._governor(px, py, ob, extent), hit_l, hit_r, near_side)
 
     def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray, extent: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         """The speed factor of ``settings.slow_range`` from obstacle points ``(px, py)`` (robot frame, m), (N,).
