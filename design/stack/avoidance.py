@@ -197,7 +197,8 @@ class AvoidanceSettings:
     stuck_time: float = 1.5
     swing_margin: float | None = 0.05
     contact_depth: float | None = None
-    contact_lateral: float = 0.1
+    contact_lateral: float = 0.15
+    contact_angle_margin: float = math.radians(5.0)
     keep_near: bool = True
     target_speed: bool = False
 
@@ -234,7 +235,8 @@ class AvoidanceSettings:
 
 def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.ndarray, rear: float, ahead: float,
               cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None,
-              contact: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+              contact: tuple[float, float] | None = None,
+              witness: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Clear width beside the obstacle on its left and right, robot frame.
 
     Parameters
@@ -262,6 +264,10 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
         Kuc & Siegel 1987, Leonard & Durrant-Whyte 1992), while the face beyond the part seen
         square gives no echo at a slant: a cabinet against the wall otherwise looks like a gap
         between its seen end and the wall. Default: no test.
+    witness : ndarray, shape (N, M), bool, optional
+        Which points may show a contact (default: every surface point). The
+        :class:`Avoidance` passes the echoes no plane wall could have returned specularly (their
+        beam's incidence on the walls beyond the sensitive cone's half-angle): a corner or an edge.
 
     Returns
     -------
@@ -283,9 +289,10 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     if contact is not None:
         depth, lateral = contact
         x_near = np.where(obstacle, ex, np.inf).min(axis=1, initial=np.inf)
-        at_depth = echo & ~obstacle & (ex >= (x_near - depth)[:, None]) & (ex <= (x_far - ahead + depth)[:, None])
-        touch_l = (at_depth & (ey > y_hi[:, None]) & (hi >= (c[:, 0] - lateral)[:, None])).any(axis=1)
-        touch_r = (at_depth & (ey < y_lo[:, None]) & (lo <= (lateral - c[:, 1])[:, None])).any(axis=1)
+        wit = echo if witness is None else echo & witness
+        at_depth = wit & ~obstacle & (ex >= (x_near - depth)[:, None]) & (ex <= (x_far - ahead + depth)[:, None])
+        touch_l = (at_depth & (ey > y_hi[:, None]) & (np.abs(ey - c[:, :1]) <= lateral)).any(axis=1)
+        touch_r = (at_depth & (ey < y_lo[:, None]) & (np.abs(ey + c[:, 1:]) <= lateral)).any(axis=1)
         gl = np.where(touch_l, 0.0, gl)
         gr = np.where(touch_r, 0.0, gr)
     return np.where(has, gl, 0.0), np.where(has, gr, 0.0)
@@ -494,7 +501,7 @@ class Avoidance:
 
     def step(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float, prefer: float | np.ndarray | None = None,
              motion: tuple[np.ndarray, np.ndarray] | None = None, force: np.ndarray | None = None,
-             bounds: np.ndarray | None = None) -> dict[str, np.ndarray]:
+             bounds: np.ndarray | None = None, heading: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """One period: readings in, ``psi`` and ``omega_p`` out (plus ``x_a``, ``f_t``, ``f_r``, ``obstacle``, ...).
 
         Parameters
@@ -514,6 +521,9 @@ class Avoidance:
             ``free-space``: lateral distances of the walls on the left and right as the estimator
             knows them; a side without an echo ends there (a specular wall seen at a slant gives
             no echo, which is not free space). Default: the ring's range.
+        heading : ndarray, shape (N,), rad, optional
+            ``free-space``: the robot's heading against the walls of ``bounds`` (the estimate's
+            ``phi``), for the wall-contact test (``AvoidanceSettings.contact_depth``).
         """
         g = self.gains
         r = np.asarray(ranges, dtype=float)
@@ -532,7 +542,7 @@ class Avoidance:
                                             "gap_right": np.zeros(n), "speed": np.ones(n),
                                             "swing_refused": np.zeros(n, dtype=bool)}
         else:
-            f_t, f_r, extra = self._free_space(r, obst, f, tie, dt, motion, force, bounds)
+            f_t, f_r, extra = self._free_space(r, obst, f, tie, dt, motion, force, bounds, heading)
         self.x_a = impedance_step(self.x_a, f_t, g, dt)
         psi = self.x_a * self.side
         return {"psi": psi, "omega_p": np.asarray(avoidance_turn_rate(psi, g), dtype=float), "x_a": self.x_a.copy(),
@@ -549,7 +559,8 @@ class Avoidance:
     def _free_space(self, r: np.ndarray, obst: np.ndarray, f: np.ndarray, tie: np.ndarray, dt: float,
                     motion: tuple[np.ndarray, np.ndarray] | None,
                     force: np.ndarray | None,
-                    bounds: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+                    bounds: np.ndarray | None,
+                    heading: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Forces with the remembered obstacle, and the side by the wider gap; returns ``f_t``, ``f_r``, extras."""
         g, st = self.gains, self.settings
         n = r.shape[0]
@@ -563,7 +574,7 @@ class Avoidance:
         if rows.size:
             (f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], front_any[rows],
              speed[rows], hit_l[rows], hit_r[rows], near_side[rows]) = self._forces_and_gaps(
-                rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds)
+                rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds, heading)
         h = st.gap_hysteresis
         # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
         even = np.where(np.abs(f_r) > self.tie * f_t, np.sign(f_r), tie)
@@ -604,7 +615,8 @@ class Avoidance:
                           "swing_refused": refused}
 
     def _forces_and_gaps(self, rows: np.ndarray, r: np.ndarray, obst: np.ndarray, f: np.ndarray, seen: np.ndarray, dt: float,
-                         motion: tuple[np.ndarray, np.ndarray] | None, bounds: np.ndarray | None) -> tuple[np.ndarray, ...]:
+                         motion: tuple[np.ndarray, np.ndarray] | None, bounds: np.ndarray | None,
+                         heading: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """For the robots ``rows``: move and refresh the memory, eq. (12) with the remembered points, the gaps."""
         g, st = self.gains, self.settings
         mx, my = self._mx[rows], self._my[rows]
@@ -637,8 +649,15 @@ class Avoidance:
         ob = np.concatenate([obst & (ex > self.front), near & ahead], axis=1)
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
-        contact = None if st.contact_depth is None or bounds is None else (float(st.contact_depth), float(st.contact_lateral))
-        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact)
+        contact, witness = None, None
+        if st.contact_depth is not None and bounds is not None and heading is not None:
+            contact = (float(st.contact_depth), float(st.contact_lateral))
+            # a plane wall echoes only within the cone's half-angle of its normal (+-90 deg from the corridor)
+            beam = self.ring.poses[None, :, 2] + np.asarray(heading, dtype=float)[rows, None]
+            incidence = np.abs(np.angle(np.exp(1j * (np.abs(np.angle(np.exp(1j * beam))) - np.pi / 2))))
+            witness = np.concatenate([incidence > self.ring.validity_angle + st.contact_angle_margin,
+                                      np.zeros(mx.shape, dtype=bool)], axis=1)
+        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact, witness)
         # the side of the robot's axis the whole obstacle (its points' lateral extents) is on: +1 right of it (the
         # robot is on its left), -1 left of it, 0 where it straddles the axis
         o_hi = np.where(ob, extent[1], -np.inf).max(axis=1, initial=-np.inf)

@@ -244,7 +244,8 @@ class Controller:
             # away from the followed wall; once it has ended, toward its side (round its end)
             force = np.where(est.turn != 0, est.turn, np.where(est.wall_lost, est.follow, -est.follow))
             prefer = force
-        return self.avoid.step(r, x_use[:, 0], dt, prefer, motion=(u_m, w_m), force=force, bounds=bounds)
+        heading = x_use[:, 1] if self.mode is Mode.CORRIDOR else None
+        return self.avoid.step(r, x_use[:, 0], dt, prefer, motion=(u_m, w_m), force=force, bounds=bounds, heading=heading)
 
     def _info(self, est: Estimate, x_use: np.ndarray, av: dict[str, np.ndarray], u_c: np.ndarray, w_c: np.ndarray,
               obs: Observation) -> dict[str, Any]:
