@@ -209,7 +209,8 @@ class AvoidanceSettings:
             raise ValueError(f"Avoidance.lane: expected a positive half-width in m, got {self.lane!r}")
         if not (0 < self.sector <= math.pi):
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
-        units = (("lane_margin", "m"), ("contact_lateral", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"),
+        units = (("lane_margin", "m"), ("contact_lateral", "m"), ("contact_angle_margin", "rad"), ("stop_range", "m"),
+                 ("gap_hysteresis", "m"), ("gap_ahead", "m"),
                  ("memory_time", "s"), ("memory_range", "m"), ("pass_margin", "m"), ("same_target", "m"),
                  ("stuck_time", "s"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1"))
         for name, unit in units:
@@ -299,7 +300,7 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
 
 
 def swing_hits(px: np.ndarray, py: np.ndarray, surf: np.ndarray, theta: np.ndarray, front: float, rear: float,
-               half_width: float, margin: float, samples: int = 4) -> tuple[np.ndarray, np.ndarray]:
+               half_width: float, margin: float, samples: int = 12) -> tuple[np.ndarray, np.ndarray]:
     """Would turning on the spot by ``theta`` sweep the footprint over a surface point beside it?
 
     The footprint is the rectangle ``-rear <= x <= front``, ``|y| <= half_width`` about the rotation

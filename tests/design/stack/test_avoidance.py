@@ -357,3 +357,113 @@ def test_stuck_before_a_face_commits_to_the_corridors_room(paper, pioneer):
         sides.append(float(np.sign(out["psi"][0])))
     t_commit = int(np.ceil(AvoidanceSettings().stuck_time / 0.1))
     assert all(s == 1.0 for s in sides[t_commit:])
+
+
+# --------------------------------------------------------------------------- issue 10, fast gains
+def test_swing_hits_only_points_the_rear_or_front_sweeps_into():
+    """On-the-spot turns: the rear overhang sweeps left when turning right, the front corner right."""
+    from corridornav.design.stack.avoidance import swing_hits
+
+    #          behind-left   ahead-left   behind-left, far   inside the margin box (being passed)
+    px = np.array([[-0.25, 0.15, -0.25, -0.20]])
+    py = np.array([[0.32, 0.32, 0.90, 0.24]])
+    kw = {"front": 0.21, "rear": 0.301, "half_width": 0.2125, "margin": 0.05}
+    for j, (left, right) in enumerate([(False, True), (True, False), (False, False), (False, False)]):
+        surf = np.zeros((1, 4), dtype=bool)
+        surf[0, j] = True
+        hl, hr = swing_hits(px, py, surf, np.array([0.8]), **kw)
+        assert (bool(hl[0]), bool(hr[0])) == (left, right), j
+    # no turn, no sweep
+    hl, hr = swing_hits(px, py, np.ones((1, 4), dtype=bool), np.array([0.0]), **kw)
+    assert not hl[0] and not hr[0]
+
+
+def _blocked_left_scan(ring, pillar):
+    """Latched left, the left gap too narrow (a wall 0.5 m to the left), the right one wide: the blocked rule flips."""
+    circles = [(0.8, 0.05, 0.15)] + ([(-0.157, 0.42, 0.09)] if pillar else [])
+    return _scan(ring, [(-1.0, 0.5, 6.0, 0.5), (-1.0, -1.5, 6.0, -1.5)], circles)
+
+
+@pytest.mark.parametrize("pillar,margin,flips", [(False, 0.05, True), (True, 0.05, False), (True, None, True)])
+def test_no_flip_that_swings_the_rear_into_a_surface_beside_the_body(paper, pioneer, pillar, margin, flips):
+    """Turning right from a left swerve swings the rear overhang left: refused while a pillar is there."""
+    st = AvoidanceSettings(swing_margin=margin)
+    av = Avoidance(paper, pioneer.sonar, lane=0.3125, settings=st, rear=0.301, front=0.21, half_width=0.2125)
+    av.reset(1)
+    av.side[:] = 1.0
+    av.x_a[:] = 0.4  # well into a left swerve: the side is no longer re-decided, only the blocked rule flips it
+    out = av.step(_blocked_left_scan(pioneer.sonar, pillar), np.zeros(1), 0.1)
+    assert out["gap_left"][0] < 2 * 0.3125 <= out["gap_right"][0]
+    assert (np.sign(out["psi"][0]) < 0) == flips
+    assert bool(out["swing_refused"][0]) == (pillar and margin is not None)
+
+
+@pytest.mark.parametrize("keep,turn", [(True, 1.0), (False, -1.0)])
+def test_obstacle_beside_the_axis_is_passed_on_the_robots_side(paper, pioneer, keep, turn):
+    """A bin wholly right of the axis, 0.3 m ahead: the wider gap beyond it is out of reach, the near side is kept."""
+    st = AvoidanceSettings(keep_near=keep)
+    av = Avoidance(paper, pioneer.sonar, lane=0.3125, settings=st, rear=0.301, front=0.21, half_width=0.2125)
+    av.reset(1)
+    # hall: left wall 0.9 m, right wall 1.9 m away; the bin's near surface at (0.30, -0.25)
+    r = _scan(pioneer.sonar, [(-1.0, 0.9, 6.0, 0.9), (-1.0, -1.9, 6.0, -1.9)], [(0.45, -0.45, 0.2)])
+    out = _side_after(av, r, steps=1)
+    assert out["obstacle"][0]
+    assert out["gap_right"][0] > out["gap_left"][0] + 0.1 and out["gap_left"][0] >= 2 * 0.3125 + 0.1
+    assert np.sign(out["psi"][0]) == turn
+    # far enough ahead to cross in front of it: the wider gap again
+    av.reset(1)
+    r_far = _scan(pioneer.sonar, [(-1.0, 0.9, 6.0, 0.9), (-1.0, -1.9, 6.0, -1.9)], [(2.1, -0.45, 0.2)])
+    assert np.sign(_side_after(av, r_far, steps=1)["psi"][0]) in (-1.0, 0.0)
+
+
+def test_wall_contact_closes_the_gap_beside_a_cabinet_against_the_wall():
+    """free_gaps' contact test (an option, off by default): a corner echo at the face's depth at the wall bound."""
+    from corridornav.design.stack.avoidance import free_gaps
+
+    # a face seen square 0.85 m ahead (two points), the right wall bound 0.9 m away, an echo at (0.77, -0.90)
+    ex = np.array([[0.856, 0.859, 0.77, 0.07]])
+    ey = np.array([[-0.149, -0.035, -0.90, 0.37]])
+    echo = np.ones((1, 4), dtype=bool)
+    ob = np.array([[True, True, False, False]])
+    lo = np.array([[-0.185, -0.127, -1.05, 0.36]])
+    hi = np.array([[-0.112, 0.057, -0.86, 0.37]])
+    cap = np.array([[1.5, 0.9]])
+    gl, gr = free_gaps(ex, ey, echo, ob, 0.301, 0.5, cap, (lo, hi))
+    assert gr[0] == pytest.approx(-0.185 + 0.90) and gl[0] == pytest.approx(0.37 - 0.057)
+    gl_c, gr_c = free_gaps(ex, ey, echo, ob, 0.301, 0.5, cap, (lo, hi), contact=(0.2, 0.15))
+    assert gr_c[0] == 0.0 and gl_c[0] == pytest.approx(gl[0])
+    # a plane wall could have returned that echo (not a witness): no contact
+    wit = np.array([[True, True, False, True]])
+    assert free_gaps(ex, ey, echo, ob, 0.301, 0.5, cap, (lo, hi), contact=(0.2, 0.15), witness=wit)[1][0] == gr[0]
+    # an echo at the wall but far behind the face's depth is no contact either
+    ex2 = ex.copy()
+    ex2[0, 2] = 0.2
+    assert free_gaps(ex2, ey, echo, ob, 0.301, 0.5, cap, (lo, hi), contact=(0.2, 0.15))[1][0] > 0.5
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_target_speed_drives_a_robot_turned_across_the_corridor(paper, pioneer, on):
+    """Option target_speed (off by default): while psi != 0, u follows the rotated target, not eq. (9)'s cos(phi)."""
+    from types import SimpleNamespace
+
+    from corridornav.design.stack.controller import Controller
+
+    ctl = Controller(paper, pioneer, avoidance=AvoidanceSettings(target_speed=on))
+    ctl.reset(2)
+    x = np.array([[-0.2, np.radians(100.0)], [-0.2, np.radians(100.0)]])
+    u_law = np.zeros(2)  # eq. (9): cos(phi) < 0 at 100 deg
+    av = {"psi": np.array([0.3, 0.0]), "speed": np.ones(2)}
+    u = ctl._speed(u_law, x, av, SimpleNamespace(turn=np.zeros(2)))
+    expect = (paper.u_d - paper.k * 0.2) * np.cos(0.3) if on else 0.0
+    assert u[0] == pytest.approx(expect) and u[1] == 0.0  # psi = 0: the law's speed, always
+
+
+def test_new_avoidance_settings_bad_input():
+    with pytest.raises(ValueError, match=r"AvoidanceSettings.swing_margin: expected None or a non-negative number in m, "
+                                         r"got -0.1"):
+        AvoidanceSettings(swing_margin=-0.1)
+    with pytest.raises(ValueError, match=r"AvoidanceSettings.contact_depth: expected None or a non-negative number in m, "
+                                         r"got nan"):
+        AvoidanceSettings(contact_depth=float("nan"))
+    with pytest.raises(TypeError, match=r"AvoidanceSettings.keep_near: expected a bool, got 1"):
+        AvoidanceSettings(keep_near=1)
