@@ -171,7 +171,7 @@ class Controller:
             ``diff`` (N,), ``r1``, ``r2`` (N,) fuzzy covariance factors, ``weight_sonar`` (N,) the
             sonar's share ``tr(I_sonar)/tr(Y)`` of the fused information, ``psi``, ``omega_p``,
             ``x_a``, ``f_t``, ``f_r``, ``speed`` (the governor's factor on ``u``), ``obstacle``,
-            ``remembered``, ``gap_left``, ``gap_right`` (N,), ``u_command``, ``omega_command`` (before
+            ``remembered``, ``gap_left``, ``gap_right``, ``swing_refused`` (N,), ``u_command``, ``omega_command`` (before
             saturation), ``nees`` (N,) when ``Observation.true_state`` is given.
 
         Raises
