@@ -55,7 +55,8 @@ from corridornav.analysis.law import avoidance_turn_rate
 
 from ..robot import SonarRing
 
-__all__ = ["POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSelector", "force_magnitude", "free_gaps", "impedance_step"]
+__all__ = ["POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSelector", "force_magnitude", "free_gaps", "impedance_step",
+           "swing_hits"]
 
 #: ``free-space``: side by the wider clear gap, obstacle remembered until passed (default);
 #: ``legacy``: side latched from ``sign(f_r)`` of the first echo, no memory (the first build's).
@@ -159,6 +160,22 @@ class AvoidanceSettings:
         followed wall: where the corridor has room) and kept for the episode. Turning on the spot
         before a face, the gaps change with the heading (a surface beside the robot enters and leaves
         the window), and the blocked-side flip turned the robot back and forth until the run's end.
+    swing_margin : float or None, m
+        ``free-space``: a side flip is refused while turning the footprint on the spot toward the new
+        side, by the flip's change of the target's direction (``2 x_a``), would bring a surface point
+        beside the body within this margin (default 0.05 m) of the footprint
+        (:func:`swing_hits`): turning right swings the rear overhang (0.30 m on a Pioneer) to the
+        left, into a pillar being passed there. ``None``: off.
+    contact_depth, contact_lateral : float, m
+        ``free-space``: the wall-contact test of :func:`free_gaps` (defaults 0.2 m and 0.1 m; the
+        estimate's wall bounds are needed, so corridor mode only): a surface point at the obstacle's
+        depth whose extent meets the wall bound closes the gap on that side. ``contact_depth=None``:
+        off.
+    target_speed : bool
+        ``free-space``: while ``psi != 0`` the :class:`~corridornav.design.stack.controller.Controller`
+        drives at the speed along the rotated target, ``max(u_d - k |x_tilde|, 0) cos(psi)``,
+        instead of eq. (9)'s ``u`` (which carries ``cos(phi)``, zero once an obstacle has turned the
+        robot 90 deg from the corridor). Default False (measured: docs/controller.md).
     """
 
     policy: str = "free-space"
@@ -178,6 +195,12 @@ class AvoidanceSettings:
     slow_range: float | None = 0.5
     stop_range: float = 0.05
     stuck_time: float = 1.5
+    swing_margin: float | None = 0.05
+    contact_depth: float | None = None
+    contact_lateral: float = 0.15
+    contact_angle_margin: float = math.radians(5.0)
+    keep_near: bool = True
+    target_speed: bool = False
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -186,13 +209,25 @@ class AvoidanceSettings:
             raise ValueError(f"Avoidance.lane: expected a positive half-width in m, got {self.lane!r}")
         if not (0 < self.sector <= math.pi):
             raise ValueError(f"Avoidance.sector: expected an angle in (0, pi] rad, got {self.sector!r}")
-        units = (("lane_margin", "m"), ("stop_range", "m"), ("gap_hysteresis", "m"), ("gap_ahead", "m"),
+        units = (("lane_margin", "m"), ("contact_lateral", "m"), ("contact_angle_margin", "rad"), ("stop_range", "m"),
+                 ("gap_hysteresis", "m"), ("gap_ahead", "m"),
                  ("memory_time", "s"), ("memory_range", "m"), ("pass_margin", "m"), ("same_target", "m"),
                  ("stuck_time", "s"), ("flip", "1"), ("relatch", "1"), ("tie", "1"), ("decide", "1"))
         for name, unit in units:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
+        if self.contact_depth is not None and not (isinstance(self.contact_depth, (int, float))
+                                                    and math.isfinite(self.contact_depth) and self.contact_depth >= 0):
+            raise ValueError(f"AvoidanceSettings.contact_depth: expected None or a non-negative number in m, "
+                             f"got {self.contact_depth!r}")
+        for name in ("target_speed", "keep_near"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"AvoidanceSettings.{name}: expected a bool, got {getattr(self, name)!r}")
+        if self.swing_margin is not None and not (isinstance(self.swing_margin, (int, float))
+                                                   and math.isfinite(self.swing_margin) and self.swing_margin >= 0):
+            raise ValueError(f"AvoidanceSettings.swing_margin: expected None or a non-negative number in m, "
+                             f"got {self.swing_margin!r}")
         if self.slow_range is not None and not (isinstance(self.slow_range, (int, float))
                                                  and math.isfinite(self.slow_range) and self.slow_range > self.stop_range):
             raise ValueError(f"AvoidanceSettings.slow_range: expected None or a distance in m above stop_range "
@@ -200,7 +235,9 @@ class AvoidanceSettings:
 
 
 def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.ndarray, rear: float, ahead: float,
-              cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+              cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None,
+              contact: tuple[float, float] | None = None,
+              witness: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Clear width beside the obstacle on its left and right, robot frame.
 
     Parameters
@@ -220,12 +257,24 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     extent : (ndarray, ndarray), shape (N, M) each, m, optional
         Lowest and highest ``ey`` each point may have (a sonar echo is known only within its
         transducer's sensitive cone); the obstacle spans these. Default: ``ey`` for both.
+    contact : (float, float), m, optional
+        ``(depth, lateral)`` tolerances of the wall-contact test: a side whose wall bound (``cap``) is
+        met, within ``lateral``, by the extent of a surface point at the obstacle's depth (its ``ex``
+        within ``depth`` of the obstacle's points' ``ex`` range) has no gap (0). That echo is the
+        concave corner where the obstacle's face meets the wall (concave corners retro-reflect;
+        Kuc & Siegel 1987, Leonard & Durrant-Whyte 1992), while the face beyond the part seen
+        square gives no echo at a slant: a cabinet against the wall otherwise looks like a gap
+        between its seen end and the wall. Default: no test.
+    witness : ndarray, shape (N, M), bool, optional
+        Which points may show a contact (default: every surface point). The
+        :class:`Avoidance` passes the echoes no plane wall could have returned specularly (their
+        beam's incidence on the walls beyond the sensitive cone's half-angle): a corner or an edge.
 
     Returns
     -------
     gap_left, gap_right : ndarray, shape (N,), m
         ``min(ey of surfaces left of the obstacle) - max(obstacle ey)`` and the mirror on the right;
-        0 where the robot has no obstacle.
+        0 where the robot has no obstacle (or, with ``contact``, where the obstacle meets the wall).
     """
     has = obstacle.any(axis=1)
     lo, hi = (ey, ey) if extent is None else extent
@@ -238,7 +287,58 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     c = np.broadcast_to(np.asarray(cap, dtype=float), (ex.shape[0], 2)) if np.ndim(cap) else np.full((ex.shape[0], 2), cap)
     gl = np.minimum(left, c[:, 0]) - y_hi
     gr = y_lo - np.maximum(right, -c[:, 1])
+    if contact is not None:
+        depth, lateral = contact
+        x_near = np.where(obstacle, ex, np.inf).min(axis=1, initial=np.inf)
+        wit = echo if witness is None else echo & witness
+        at_depth = wit & ~obstacle & (ex >= (x_near - depth)[:, None]) & (ex <= (x_far - ahead + depth)[:, None])
+        touch_l = (at_depth & (ey > y_hi[:, None]) & (np.abs(ey - c[:, :1]) <= lateral)).any(axis=1)
+        touch_r = (at_depth & (ey < y_lo[:, None]) & (np.abs(ey + c[:, 1:]) <= lateral)).any(axis=1)
+        gl = np.where(touch_l, 0.0, gl)
+        gr = np.where(touch_r, 0.0, gr)
     return np.where(has, gl, 0.0), np.where(has, gr, 0.0)
+
+
+def swing_hits(px: np.ndarray, py: np.ndarray, surf: np.ndarray, theta: np.ndarray, front: float, rear: float,
+               half_width: float, margin: float, samples: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """Would turning on the spot by ``theta`` sweep the footprint over a surface point beside it?
+
+    The footprint is the rectangle ``-rear <= x <= front``, ``|y| <= half_width`` about the rotation
+    centre (robot frame). Turning by ``+theta`` (left) moves a world-fixed point ``p`` to
+    ``R(-theta) p`` in the robot frame, turning right to ``R(theta) p``; the sweep is sampled at
+    ``theta k / samples``, ``k = 1..samples``. Only points outside the rectangle grown by ``margin``
+    count (a point already that close is being passed and is no reason to refuse a turn away from
+    it), and only those beside the body (``-rear <= x <= front``).
+
+    Parameters
+    ----------
+    px, py : ndarray, shape (N, M), m
+        Surface points in the robot frame.
+    surf : ndarray, shape (N, M), bool
+        Which points are real surfaces.
+    theta : ndarray, shape (N,), rad
+        The turn's magnitude (``>= 0``).
+    front, rear, half_width, margin : float, m
+    samples : int
+
+    Returns
+    -------
+    hit_left, hit_right : ndarray, shape (N,), bool
+        Turning left (right) by ``theta`` brings some point within ``margin`` of the footprint.
+    """
+    x_hi, x_lo, y_hi = front + margin, -rear - margin, half_width + margin
+    beside = surf & (px >= -rear) & (px <= front) & ~((px <= x_hi) & (px >= x_lo) & (np.abs(py) <= y_hi))
+    hit_l = np.zeros(px.shape[0], dtype=bool)
+    hit_r = np.zeros(px.shape[0], dtype=bool)
+    for k in range(1, samples + 1):
+        th = (np.asarray(theta, dtype=float) * k / samples)[:, None]
+        c, s = np.cos(th), np.sin(th)
+        for sign, hit in ((1.0, hit_l), (-1.0, hit_r)):
+            qx = c * px + sign * s * py
+            qy = -sign * s * px + c * py
+            inside = beside & (qx <= x_hi) & (qx >= x_lo) & (np.abs(qy) <= y_hi)
+            hit |= inside.any(axis=1)
+    return hit_l, hit_r
 
 
 def _move_points(px: np.ndarray, py: np.ndarray, u: np.ndarray, w: np.ndarray,
@@ -402,7 +502,7 @@ class Avoidance:
 
     def step(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float, prefer: float | np.ndarray | None = None,
              motion: tuple[np.ndarray, np.ndarray] | None = None, force: np.ndarray | None = None,
-             bounds: np.ndarray | None = None) -> dict[str, np.ndarray]:
+             bounds: np.ndarray | None = None, heading: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """One period: readings in, ``psi`` and ``omega_p`` out (plus ``x_a``, ``f_t``, ``f_r``, ``obstacle``, ...).
 
         Parameters
@@ -422,6 +522,9 @@ class Avoidance:
             ``free-space``: lateral distances of the walls on the left and right as the estimator
             knows them; a side without an echo ends there (a specular wall seen at a slant gives
             no echo, which is not free space). Default: the ring's range.
+        heading : ndarray, shape (N,), rad, optional
+            ``free-space``: the robot's heading against the walls of ``bounds`` (the estimate's
+            ``phi``), for the wall-contact test (``AvoidanceSettings.contact_depth``).
         """
         g = self.gains
         r = np.asarray(ranges, dtype=float)
@@ -437,9 +540,10 @@ class Avoidance:
             f_r = -(f * self._sin[None, :]).sum(axis=1)
             self._legacy_side(f_t, f_r, tie)
             extra: dict[str, np.ndarray] = {"remembered": np.zeros(n, dtype=bool), "gap_left": np.zeros(n),
-                                            "gap_right": np.zeros(n), "speed": np.ones(n)}
+                                            "gap_right": np.zeros(n), "speed": np.ones(n),
+                                            "swing_refused": np.zeros(n, dtype=bool)}
         else:
-            f_t, f_r, extra = self._free_space(r, obst, f, tie, dt, motion, force, bounds)
+            f_t, f_r, extra = self._free_space(r, obst, f, tie, dt, motion, force, bounds, heading)
         self.x_a = impedance_step(self.x_a, f_t, g, dt)
         psi = self.x_a * self.side
         return {"psi": psi, "omega_p": np.asarray(avoidance_turn_rate(psi, g), dtype=float), "x_a": self.x_a.copy(),
@@ -456,7 +560,8 @@ class Avoidance:
     def _free_space(self, r: np.ndarray, obst: np.ndarray, f: np.ndarray, tie: np.ndarray, dt: float,
                     motion: tuple[np.ndarray, np.ndarray] | None,
                     force: np.ndarray | None,
-                    bounds: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+                    bounds: np.ndarray | None,
+                    heading: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Forces with the remembered obstacle, and the side by the wider gap; returns ``f_t``, ``f_r``, extras."""
         g, st = self.gains, self.settings
         n = r.shape[0]
@@ -466,14 +571,21 @@ class Avoidance:
         rows = np.flatnonzero(self._mem.any(axis=1) | seen.any(axis=1) | obst.any(axis=1))
         f_t, f_r, gl, gr, speed = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)
         virt_any, near_any, front_any = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        hit_l, hit_r, near_side = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n)
         if rows.size:
             (f_t[rows], f_r[rows], gl[rows], gr[rows], virt_any[rows], near_any[rows], front_any[rows],
-             speed[rows]) = self._forces_and_gaps(
-                rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds)
+             speed[rows], hit_l[rows], hit_r[rows], near_side[rows]) = self._forces_and_gaps(
+                rows, r[rows], obst[rows], f[rows], seen[rows], dt, motion, bounds, heading)
         h = st.gap_hysteresis
         # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
         even = np.where(np.abs(f_r) > self.tie * f_t, np.sign(f_r), tie)
         by_gap = np.where(gl > gr + h, 1.0, np.where(gr > gl + h, -1.0, even))
+        fits = 2.0 * self._lane
+        if st.keep_near:
+            # an obstacle wholly on one side of the robot's axis is passed on the robot's side when that gap fits:
+            # the wider gap beyond it is reached only by crossing in front of it
+            near_fits = ((near_side > 0) & (gl >= fits + h)) | ((near_side < 0) & (gr >= fits + h))
+            by_gap = np.where(near_fits, near_side, by_gap)
         episode = near_any | (f_t > 0)
         # the side is (re)decided only about an obstacle ahead of the front edge (one beside the body is being passed)
         deciding = episode & front_any & ((self.side == 0) | (self.x_a <= st.decide * g.a / g.K))
@@ -481,9 +593,11 @@ class Avoidance:
         g_cur = np.where(self.side > 0, gl, gr)
         g_oth = np.where(self.side > 0, gr, gl)
         # (only toward a gap the robot fits through: flipping between two narrow gaps reverses psi back and forth)
-        fits = 2.0 * self._lane
         blocked = (self.side != 0) & (g_cur < fits) & (g_oth >= fits) & (g_oth > g_cur + h) & episode & front_any
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
+        # no flip whose turn would swing the footprint (the rear overhang) into a surface beside the body
+        refused = (self.side != 0) & (side == -self.side) & np.where(side > 0, hit_l, hit_r)
+        side = np.where(refused, self.side, side)
         # held by the governor before a face for stuck_time: the gaps beside it are not seen (specular faces,
         # surfaces beside the robot entering and leaving the window as it turns), so the side goes toward the
         # corridor's room (the tie-break: the centre line, or away from the followed wall) and stays
@@ -498,10 +612,12 @@ class Avoidance:
         done = ~episode & (self.x_a <= st.relatch * g.a / g.K)
         self.side = np.where(done, 0.0, side)
         self._committed &= ~done
-        return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr, "speed": speed}
+        return f_t, f_r, {"remembered": virt_any, "gap_left": gl, "gap_right": gr, "speed": speed,
+                          "swing_refused": refused}
 
     def _forces_and_gaps(self, rows: np.ndarray, r: np.ndarray, obst: np.ndarray, f: np.ndarray, seen: np.ndarray, dt: float,
-                         motion: tuple[np.ndarray, np.ndarray] | None, bounds: np.ndarray | None) -> tuple[np.ndarray, ...]:
+                         motion: tuple[np.ndarray, np.ndarray] | None, bounds: np.ndarray | None,
+                         heading: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """For the robots ``rows``: move and refresh the memory, eq. (12) with the remembered points, the gaps."""
         g, st = self.gains, self.settings
         mx, my = self._mx[rows], self._my[rows]
@@ -534,9 +650,33 @@ class Avoidance:
         ob = np.concatenate([obst & (ex > self.front), near & ahead], axis=1)
         cap = self.ring.range_max if bounds is None else np.clip(np.asarray(bounds, dtype=float)[rows], 0.0, self.ring.range_max)
         extent = (np.concatenate([ey_lo, my - mlo], axis=1), np.concatenate([ey_hi, my + mhi], axis=1))
-        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent)
+        contact, witness = None, None
+        if st.contact_depth is not None and bounds is not None and heading is not None:
+            contact = (float(st.contact_depth), float(st.contact_lateral))
+            # a plane wall echoes only within the cone's half-angle of its normal (+-90 deg from the corridor)
+            beam = self.ring.poses[None, :, 2] + np.asarray(heading, dtype=float)[rows, None]
+            incidence = np.abs(np.angle(np.exp(1j * (np.abs(np.angle(np.exp(1j * beam))) - np.pi / 2))))
+            witness = np.concatenate([incidence > self.ring.validity_angle + st.contact_angle_margin,
+                                      np.zeros(mx.shape, dtype=bool)], axis=1)
+        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact, witness)
+        # the side of the robot's axis the whole obstacle (its points' lateral extents) is on: +1 right of it (the
+        # robot is on its left), -1 left of it, 0 where it straddles the axis
+        o_hi = np.where(ob, extent[1], -np.inf).max(axis=1, initial=-np.inf)
+        o_lo = np.where(ob, extent[0], np.inf).min(axis=1, initial=np.inf)
+        near_side = np.where(ob.any(axis=1) & (o_hi < 0.0), 1.0, np.where(ob.any(axis=1) & (o_lo > 0.0), -1.0, 0.0))
+        # ... and whether crossing in front of it to its far side is out of reach: the lateral shift that takes
+        # (the footprint's far edge past the obstacle's far extent) exceeds what the swerve's largest heading,
+        # psi_max = a/K, gains over the distance left before the footprint's front meets it
+        shift = self.half_width + np.where(near_side > 0, -o_lo, o_hi)
+        room = np.where(ob, px, np.inf).min(axis=1, initial=np.inf) - self.front
+        near_side = np.where(np.maximum(room, 0.0) * math.tan(min(g.a / g.K, 1.5)) < shift, near_side, 0.0)
+        if st.swing_margin is None:
+            hit_l = hit_r = np.zeros(len(rows), dtype=bool)
+        else:
+            hit_l, hit_r = swing_hits(px, py, surf, 2.0 * self.x_a[rows], self.front, self.rear, self.half_width,
+                                      float(st.swing_margin))
         return (f_t, f_r, gl, gr, np.asarray(virt.any(axis=1)), np.asarray(near.any(axis=1)), np.asarray(ob.any(axis=1)),
-                self._governor(px, py, ob, extent))
+                self._governor(px, py, ob, extent), hit_l, hit_r, near_side)
 
     def _governor(self, px: np.ndarray, py: np.ndarray, ob: np.ndarray, extent: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         """The speed factor of ``settings.slow_range`` from obstacle points ``(px, py)`` (robot frame, m), (N,).
