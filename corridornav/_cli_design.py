@@ -37,7 +37,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     try:
         outcome = run_design(robot, task, args.out, campaign=args.campaign, seed=args.seed, objective=args.objective,
                              command=cmd, progress=not args.quiet, safety_target=args.safety_target,
-                             force=args.force)
+                             force=args.force, workers=args.workers)
     except DesignInfeasibleError as exc:
         sys.stderr.write(f"corridornav design: infeasible: {exc}\nnothing was written to {args.out}\n")
         return EXIT_FAIL
@@ -125,5 +125,8 @@ def register(sub: Any) -> None:
                    help="largest per-run collision probability deployed_safety accepts (default: the task's, 0.01)")
     d.add_argument("--seed", type=count("design --seed"), default=0, help="seed of the campaign and of the cross-checks")
     d.add_argument("--objective", choices=("settling", "ise", "decay"), default="settling", help="what the tuner minimises")
+    d.add_argument("--workers", type=count("design --workers", 1), default=None, metavar="N",
+                   help="worker processes for the campaigns (default: the CPUs, at most 4, for 100 runs or more; "
+                        "the records are the same with any number)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_design)

@@ -1030,10 +1030,12 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
         (figures, :meth:`CampaignResult.trace`), not shipped back from a Dask cluster; without them
         :meth:`CampaignResult.trace` re-simulates the run (bit-identical, see above).
     stop : callable, optional
-        ``stop(records) -> bool``, called after each chunk with a gain set's records so far: once it is true for
-        every gain set the campaign stops and the results are partial (``partial=True``), e.g. a design candidate
-        that has already failed more runs than it may (``corridornav.verification.selection``). The chunks are
-        interleaved over the maps, so a stopped campaign has covered every map about equally.
+        ``stop(records) -> bool``, called with a gain set's records of the first ``j`` chunks, for ``j = 1, 2, ...``
+        as those chunks are done: at the first ``j`` where it is true for every gain set the campaign stops and the
+        results hold those ``j`` chunks only (``partial=True``; the same on every executor, whatever the completion
+        order), e.g. a design candidate that has already failed more runs than it may
+        (``corridornav.verification.selection``). The chunks are interleaved over the maps, so a stopped campaign
+        has covered every map about equally.
 
     Returns
     -------
@@ -1058,17 +1060,23 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
         keep = (ex.name == "in-process") if keep_traces is None else bool(keep_traces)
         chunks = campaign_chunks(gl, robot, spec, chunk=chunk, options=options, controller=controller, keep_traces=keep)
         done: dict[int, ChunkOutcome] = {}
+        prefix = 0  # chunks 0 .. prefix-1 are all done: ``stop`` is decided on them, whatever the completion order
         try:
             stream = ex.run(run_chunk, chunks)
             with contextlib.ExitStack() as stack:
-                stack.callback(getattr(stream, "close", lambda: None))  # closing it cancels what is left (Dask)
+                stack.callback(getattr(stream, "close", lambda: None))  # closing it cancels what is left
                 for k, outcome in stream:
                     done[k] = outcome
                     if progress is not None:
                         runs = sum(len(chunks[j].index) for j in done)
                         progress(f"{chunks[k].layout.name} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
-                    if stop is not None and len(done) < len(chunks) and all(
-                            stop([r for j in done for r in done[j].records[gi]]) for gi in range(len(gl))):
+                    stopped = False
+                    while stop is not None and prefix in done and not stopped:
+                        prefix += 1
+                        stopped = prefix < len(chunks) and all(
+                            stop([r for j in range(prefix) for r in done[j].records[gi]]) for gi in range(len(gl)))
+                    if stopped:
+                        done = {j: done[j] for j in range(prefix)}  # the same partial result on every executor
                         break
         except KeyboardInterrupt:
             raise CampaignInterrupted(_merge(gl, robot, spec, chunks, done, options, controller)) from None

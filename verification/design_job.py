@@ -31,6 +31,7 @@ from corridornav.design.errors import DesignInfeasibleError
 
 from .campaign import CampaignResult, campaign_spec_for, empirical_roa, narrowest_corner, run_scenarios
 from .evidence import comparison_section, evidence_sections
+from .executor import ProcessExecutor
 from .outdir import OutputDir, check_output_dir_path, claim_output_dir
 from .report import ReportDocument, Verdict, build_document, verdict_of, write_report
 from .safety import deployed_safety_claim, undecided_safety_claim
@@ -291,6 +292,21 @@ def design_candidates(robot: RobotProfile, task: Task, *, campaign: bool = True,
                            objective=objective, progress=progress, line_search=True)
 
 
+def campaign_workers(campaign: int, workers: int | None) -> int:
+    """Worker processes for a design's campaigns (see :func:`run_design`).
+
+    Raises
+    ------
+    ConfigError
+        ``workers`` is not a positive integer.
+    """
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"design --workers: expected a positive integer, got {workers!r}")
+        return workers
+    return min(os.cpu_count() or 1, 4) if campaign >= 100 else 1
+
+
 def _check_args(campaign: Any, safety_target: Any) -> None:
     if isinstance(campaign, bool) or not isinstance(campaign, int) or campaign < 0:
         raise ConfigError(f"design --campaign: expected a non-negative integer, got {campaign!r}")
@@ -314,6 +330,7 @@ def run_design(
     progress: bool = True,
     safety_target: float | None = None,
     force: bool = False,
+    workers: int | None = None,
 ) -> DesignOutcome:
     """Propose candidates, choose one by the campaign, verify, simulate, compare and write the report.
 
@@ -343,6 +360,10 @@ def run_design(
     progress : bool
     safety_target : float, optional
         Overrides the task's ``safety_target``.
+    workers : int, optional
+        Worker processes for the campaigns (:class:`corridornav.verification.executor.ProcessExecutor`; the records
+        are the same in-process). Default: this machine's CPUs (at most 4) for campaigns of 100 runs or more, else 1
+        (starting the workers costs more than a short campaign saves).
     force : bool
 
     Raises
@@ -353,13 +374,14 @@ def run_design(
         Bad input (nothing is written).
     """
     _check_args(campaign, safety_target)
+    n_workers = campaign_workers(campaign, workers)  # bad input fails before any work
     with claim_output_dir(out_dir, "design --out", force=force) as claim:
         return _run_design(robot, task, claim, campaign=campaign, seed=seed, objective=objective, command=command,
-                           progress=progress, safety_target=safety_target)
+                           progress=progress, safety_target=safety_target, workers=n_workers)
 
 
 def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: int, seed: int, objective: str,
-                command: str | None, progress: bool, safety_target: float | None) -> DesignOutcome:
+                command: str | None, progress: bool, safety_target: float | None, workers: int = 1) -> DesignOutcome:
     out = claim.path
     target = float(safety_target if safety_target is not None else task.safety_target)
     # The simulation evidence needs the deployable controller on this robot: check before any work.
@@ -392,16 +414,22 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
     env = (float(law.spec.x0), float(law.spec.phi0)) if law is not None else task.envelope(robot)  # the design's envelope
     screen = _Screen(robot, width, env, seed, prog.note)
     evaluator = None
+    pool = ProcessExecutor(workers) if campaign and workers > 1 else None
     if campaign:
-        evaluator = SpecCampaign(robot, campaign_spec_for(task, robot, runs=campaign, seed=seed), progress=prog.note)
-    chosen, selection = timed(
-        f"verify candidates, then campaign ({campaign} runs each) until one qualifies" if campaign else "verify candidates",
-        lambda: _choose(cands, paper, evaluator, screen, seed, target))
+        evaluator = SpecCampaign(robot, campaign_spec_for(task, robot, runs=campaign, seed=seed), progress=prog.note,
+                                 executor=pool)
     camp = camp_p = None
-    if evaluator is not None:
-        camp_p = evaluator.prefetch([paper], seed)[0]
-        if evaluator.has(chosen.gains, seed):  # a candidate never campaigned has none
-            camp = evaluator.prefetch([chosen.gains], seed)[0]
+    try:
+        chosen, selection = timed(
+            f"verify candidates, then campaign ({campaign} runs each) until one qualifies" if campaign
+            else "verify candidates", lambda: _choose(cands, paper, evaluator, screen, seed, target))
+        if evaluator is not None:
+            camp_p = evaluator.prefetch([paper], seed)[0]
+            if evaluator.has(chosen.gains, seed):  # a candidate never campaigned has none
+                camp = evaluator.prefetch([chosen.gains], seed)[0]
+    finally:
+        if pool is not None:
+            pool.close()
     tuned = replace(chosen.tune, gains=chosen.gains) if chosen.tune is not None else None
     if tuned is None:  # pragma: no cover - tune_candidates always records the law's design
         raise ConfigError("design: the chosen candidate carries no tuning record")

@@ -7,6 +7,8 @@ indices, so the merged result does not depend on the executor, on the completion
 was cut (each run's outcome depends on its own seed only, see :func:`corridornav.sim.simulate_batch`).
 
 * :class:`InProcessExecutor`: runs the items one after the other in this process; imports nothing.
+* :class:`ProcessExecutor`: worker processes of this machine (``concurrent.futures``, e.g. both cores of a
+  2-core machine); nothing beyond the standard library.
 * :class:`DaskExecutor`: submits every item to a Dask cluster (``dask.distributed``, the optional extra
   ``corridornav[distributed]``), from a scheduler address ``tcp://HOST:PORT`` or a
   :class:`distributed.Client` the caller made (e.g. on a :class:`distributed.LocalCluster`); results stream back
@@ -30,7 +32,7 @@ from typing import Any, Protocol
 
 from corridornav.analysis._io import ConfigError
 
-__all__ = ["DaskExecutor", "Executor", "InProcessExecutor", "MissingExtraError", "executor_for"]
+__all__ = ["DaskExecutor", "Executor", "InProcessExecutor", "MissingExtraError", "ProcessExecutor", "executor_for"]
 
 #: ``tcp://HOST:PORT`` (or ``tls://``): a Dask scheduler address as ``dask scheduler`` prints it.
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
@@ -83,6 +85,75 @@ def _distributed() -> Any:
         raise MissingExtraError("DaskExecutor: needs dask.distributed, which is not installed; install the extra "
                                 "with pip install 'corridornav[distributed]'") from None
     return distributed
+
+
+class ProcessExecutor:
+    """Items on a pool of worker processes of this machine (``concurrent.futures``, start method ``spawn``).
+
+    Each worker imports corridornav once and loads the compiled kernels from numba's on-disk cache; items and
+    results are pickled. At most ``workers`` items run at once, submitted as workers free up, so a consumer that
+    stops iterating leaves at most ``workers`` items running (waited for, their results dropped). As with any
+    ``spawn`` pool, a script that uses it must guard its entry point (``if __name__ == "__main__":``); the
+    ``corridornav`` command and ``python -m`` entry points are guarded.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes (at least 1).
+
+    Raises
+    ------
+    ConfigError
+        ``workers`` is not a positive integer.
+    """
+
+    name = "processes"
+
+    def __init__(self, workers: int) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"ProcessExecutor.workers: expected a positive integer, got {workers!r}")
+        self.workers = workers
+        self._pool: Any = None
+
+    def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(position, fn(item))`` as items complete, keeping ``workers`` of them in flight."""
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        if self._pool is None:
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+        todo = iter(enumerate(items))
+        running: dict[Any, int] = {}
+
+        def submit_next() -> None:
+            nxt = next(todo, None)
+            if nxt is not None:
+                running[self._pool.submit(fn, nxt[1])] = nxt[0]
+
+        for _ in range(self.workers):
+            submit_next()
+        try:
+            while running:
+                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: running[f]):
+                    k = running.pop(fut)
+                    submit_next()
+                    yield k, fut.result()
+        finally:
+            for fut in running:
+                fut.cancel()
+
+    def close(self) -> None:
+        """Shut the worker processes down."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> ProcessExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 class DaskExecutor:

@@ -435,8 +435,9 @@ class SpecCampaign:
         Called with a line of text before each batch.
     """
 
-    def __init__(self, robot: RobotProfile, spec: Any, progress: Callable[[str], None] | None = None) -> None:
-        self.robot, self.spec, self.progress = robot, spec, progress
+    def __init__(self, robot: RobotProfile, spec: Any, progress: Callable[[str], None] | None = None,
+                 executor: Any = None) -> None:
+        self.robot, self.spec, self.progress, self.executor = robot, spec, progress, executor
         self._done: dict[tuple[int, int], Any] = {}
 
     #: :func:`select_design` may pass ``stop`` (a candidate's campaign ends once it cannot qualify).
@@ -458,7 +459,8 @@ class SpecCampaign:
 
         todo = [g for g in gains if not stored(g)]
         if todo:
-            results = run_campaigns(todo, self.robot, replace(self.spec, seed=seed), progress=self.progress, stop=stop)
+            results = run_campaigns(todo, self.robot, replace(self.spec, seed=seed), progress=self.progress, stop=stop,
+                                    executor=self.executor)
             for g, r in zip(todo, results, strict=True):
                 self._done[(id(g), seed)] = (g, r)  # keep g alive so its id stays unique
         return [self._done[(id(g), seed)][1] for g in gains]

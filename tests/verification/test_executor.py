@@ -233,3 +233,33 @@ def test_local_cluster_interrupt_keeps_what_is_done(cluster_client):
     local = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4)[0]
     assert part.partial and part.n_runs == 4  # the one chunk that came back first
     assert _records(part) == [r.to_dict() for r in local.runs if r.index in {x.index for x in part.runs}]
+
+
+@pytest.mark.slow
+def test_worker_processes_equal_in_process_and_stop_at_the_same_chunk():
+    from corridornav.verification.executor import ProcessExecutor
+
+    local = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4)[0]
+    with ProcessExecutor(2) as ex:
+        procs = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4, executor=ex)[0]
+        assert _records(procs) == _records(local) and not procs.partial
+
+        # a stop decided on the first j chunks whatever order the workers finish them in
+        def stop(records):
+            return len(records) >= 8
+
+        part_p = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4, executor=ex, stop=stop)[0]
+    part_l = run_campaigns([PAPER], ROBOT, CLEAR, chunk=4, stop=stop)[0]
+    assert part_p.partial and part_l.partial and _records(part_p) == _records(part_l) and part_l.n_runs == 8
+
+
+def test_worker_processes_bad_input():
+    from corridornav.verification.design_job import campaign_workers
+    from corridornav.verification.executor import ProcessExecutor
+
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ConfigError, match=r"ProcessExecutor\.workers: expected a positive integer, got "):
+            ProcessExecutor(bad)
+        with pytest.raises(ConfigError, match=r"design --workers: expected a positive integer, got "):
+            campaign_workers(300, bad)
+    assert campaign_workers(8, None) == 1 and campaign_workers(300, 3) == 3
