@@ -88,8 +88,8 @@ def _print_selection(outcome: Any, out: Any) -> None:
             sel.get("diagnosis"), dict) else {v["name"]: v for v in sel.get("candidates", [])}
     elif sel is not None:
         verdicts = {v.name: v.to_dict() for v in sel.verdicts}
-    out.write("\ncandidates (fastest-settling first; each is verified, then runs the campaign on the same draws as the "
-              "paper's gains, until one qualifies):\n")
+    out.write("\ncandidates (fastest-settling first; each runs the campaign on the same draws as the paper's gains, "
+              "stopped once it cannot qualify; the first that qualifies is verified):\n")
     for c in outcome.candidates:
         v = verdicts.get(c.name)
         if v is None:

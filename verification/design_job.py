@@ -421,7 +421,8 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
     camp = camp_p = None
     try:
         chosen, selection = timed(
-            f"verify candidates, then campaign ({campaign} runs each) until one qualifies" if campaign
+            f"campaign the candidates ({campaign} runs each, stopped once one cannot qualify), verify the first that "
+            "qualifies" if campaign
             else "verify candidates", lambda: _choose(cands, paper, evaluator, screen, seed, target))
         if evaluator is not None:
             camp_p = evaluator.prefetch([paper], seed)[0]
