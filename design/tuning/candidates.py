@@ -17,6 +17,10 @@ the avoidance constants of eqs. (11)-(15) into the turn-rate budget the law leav
   interval-rigorous claims ``turn_rate_limit`` and ``wheel_speed_bound`` (with avoidance) on the final,
   rounded constants.
 
+With ``line_search`` (what ``corridornav design`` uses) the laws of :func:`toward` are added: from the smallest
+caution's law toward the design whose sonar validity is bounded along the trajectories (``Task.sonar_bound =
+"trajectory"``) rather than by the Lyapunov level set, each re-checked in full.
+
 The candidates not dominated in (settling time, swerve margin: path to spare in the nominal encounter) are returned, fastest
 first (``pareto=False``: all of them, what ``corridornav design`` uses);
 :func:`corridornav.verification.selection.select_design` then decides among them with the campaign.
@@ -220,12 +224,14 @@ def toward(res: TuneResult, robot: RobotProfile, steps: Sequence[float] = LINE_S
     the rigorous turn-rate sup). So the constants are moved on the segment ``g(lambda) = g0 + lambda (g* - g0)``
     (``k1, k2, a1, a2``; ``k`` of ``res``) for each ``lambda`` of ``steps`` in order, every named constraint is
     evaluated under the trajectory bound and the rigorous re-check of the tuner is run; the search stops at the
-    first point that fails. Returns the laws that pass (possibly none), each a full :class:`TuneResult`.
+    first point that fails. Where the trajectory-bound design passes its own checks it is added as ``lambda = 1``.
+    Returns the laws that pass (possibly none), each a full :class:`TuneResult`.
     """
     task = res.spec.task.replace(sonar_bound="trajectory")
+    feasible: TuneResult | None = None
     try:
-        star = tune_gains(robot, task, objective=res.objective, name=res.gains.name).gains
-        target = {k: float(getattr(star, k)) for k in ("k1", "k2", "a1", "a2")}
+        feasible = tune_gains(robot, task, objective=res.objective, name=res.gains.name)
+        target = {k: float(getattr(feasible.gains, k)) for k in ("k1", "k2", "a1", "a2")}
     except DesignInfeasibleError as exc:  # the usual case: the shooting design fails swerve / the rigorous sup
         got = exc.diagnosis.get("gains", {}).get("casadi")
         if got is None:
@@ -252,6 +258,9 @@ def toward(res: TuneResult, robot: RobotProfile, steps: Sequence[float] = LINE_S
                      "settling_s": {**dict(prov.get("settling_s", {})), "tuned_worst": max(settle["tuned"])}})
         out.append(replace(res, gains=g.replace(provenance=prov), spec=spec, constraints=dict(cons), claims=claims,
                            settling=settle))
+    if feasible is not None:  # the trajectory-bound design itself passed its checks: the end of the line
+        prov = {**dict(feasible.gains.provenance), "line_search": {"lambda": 1.0, "toward": target}}
+        out.append(replace(feasible, gains=feasible.gains.replace(provenance=prov)))
     return out
 
 
