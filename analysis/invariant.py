@@ -62,7 +62,7 @@ from .backend import ARB, NUMPY
 from .claims import Claim
 from .interval import ball, lower, upper
 from .limits import Limits
-from .region import certify_region
+from .region import certify_region, wall_distance
 from .sampled import JET, Jet
 
 __all__ = [
@@ -718,8 +718,9 @@ def envelope_in_sampled_set(gains: Any, limits: Limits, envelope: tuple[float, f
 
     1. the first held period from ``(x, 0)``, ``x > 0``: ``omega = -k_x(x) x u < 0`` (eq. 7 at ``phi = 0``, with
        ``u > 0``: both enclosed in arb), so ``phi(t) = omega t`` lies in ``[omega dt, 0]`` and ``x(t) = x + t u
-       sin(omega t/2) sinc(omega t/2) <= x`` (``|omega dt/2| < pi``): the arc stays between the centre line side it
-       started on and its start, inside the constraints when ``|omega dt| <= validity`` and ``u > 0``;
+       sin(omega t/2) sinc(omega t/2) <= x`` (``|omega dt/2| < pi``), and ``x(t) >= x - u dt``: the arc lies in the
+       box ``[x - u dt, x] x [omega dt, 0]``, which must keep the constraints (wall clearance with the footprint's
+       reach at those headings, sonar validity, ``u > 0``);
     2. the state after that period is enclosed in arb (the exact zero-order-hold map, ``law.sampled_step``) and
        mapped on with the paving's own enclosure (:func:`_sampled_chain`, every held arc checked) until an image lies
        in certified cells, within 3 maps of 20 periods.
@@ -753,7 +754,7 @@ def _envelope_in_sampled_set(gains: Any, limits: Limits, envelope: tuple[float, 
         out["note"] = "sampled_data_decrease does not hold: no sampled invariant set"
         return {**out, "seconds": time.perf_counter() - t0}
     fp = limits.footprint
-    half = float(limits.clearance) + limits.reach() if fp is not None else None
+    half = wall_distance(limits) if fp is not None else None
     inv = certified_invariant_set(gains, limits, loop="sampled", cells=cells, target_level=float(level), footprint=fp,
                                   half_width=half)
     con = _constraints(gains, limits, fp, half)
@@ -770,8 +771,10 @@ def _envelope_in_sampled_set(gains: Any, limits: Limits, envelope: tuple[float, 
     for a, b in itertools.pairwise(edges):
         X, P = ball(float(a), float(b)), ball(0.0, 0.0)
         u, w = law.law(X, P, gains, A)
-        first_ok = (lower(u) > 0 and upper(w) < 0 and upper(abs(w)) * limits.dt <= min(limits.validity_angle, math.pi)
-                    and _inside(float(a), float(b), 0.0, 0.0, gains, con))
+        # the first held arc lies in x in [a - u dt, b], phi in [omega dt, 0]: that box must keep the constraints
+        # (with a polygon footprint the reach grows with |phi|, so x(t) <= x alone is not enough)
+        first_ok = (lower(u) > 0 and upper(w) < 0 and lower(w) * limits.dt >= -math.pi
+                    and _inside(float(a) - upper(u) * limits.dt, float(b), lower(w) * limits.dt, 0.0, gains, con))
         x1, p1 = law.sampled_step(X, P, gains, limits.dt, A)
         img = (lower(x1), upper(x1), lower(p1), upper(p1))
         ok = first_ok and _inside(*img, gains, con) and (

@@ -38,6 +38,7 @@ from .constraints import (
     noise_gain_value,
     omega_sup_tight,
     sampled_trace_det,
+    simulate_sampled,
     spectral_radius,
 )
 
@@ -230,13 +231,9 @@ def trajectory_heading_peak(g: Any, spec: DesignSpec, duration: float = 60.0) ->
     integration: :func:`corridornav.analysis.law.sampled_step`) over ``duration`` seconds from the envelope states
     ``x_tilde`` in ``linspace(0, x0, 17)``, ``phi`` in ``(-phi0, 0, phi0)`` (both signs of ``x_tilde`` by the loop's
     odd symmetry). A sampled bound: the paved invariant set certifies it where its cells reach."""
-    x = np.repeat(np.linspace(0.0, spec.x0, _GRID), 3)
-    p = np.tile(np.array([-spec.phi0, 0.0, spec.phi0]), _GRID)
-    peak = float(np.max(np.abs(p)))
-    for _ in range(math.ceil(duration / spec.dt)):
-        x, p = law.sampled_step(x, p, g, spec.dt, NUMPY)
-        peak = max(peak, float(np.max(np.abs(p))))
-    return peak
+    z0 = (np.repeat(np.linspace(0.0, spec.x0, _GRID), 3), np.tile(np.array([-spec.phi0, 0.0, spec.phi0]), _GRID))
+    _x, phi, _w = simulate_sampled(g, z0, spec.dt, math.ceil(duration / spec.dt))
+    return float(np.max(np.abs(phi)))
 
 
 def _cvx_sonar(f: Any, s: float) -> list[Any]:

@@ -282,11 +282,12 @@ def _ns(g: Any) -> Any:
     return g if hasattr(g, "k1") else SimpleNamespace(**g)
 
 
-def simulate_sampled(gains: Any, z0: tuple[float, float] | np.ndarray, dt: float,
+def simulate_sampled(gains: Any, z0: tuple[Any, Any] | np.ndarray, dt: float,
                      steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sampled closed loop (:func:`~corridornav.analysis.law.sampled_step`) from ``z0``.
 
-    ``gains`` may hold arrays (a batch of gain sets, shape (B,)); ``z0`` broadcasts against them.
+    ``gains`` may hold arrays (a batch of gain sets, shape (B,)); ``z0`` = (x, phi), floats or arrays (a batch of
+    starts), broadcasts against them.
 
     Returns
     -------

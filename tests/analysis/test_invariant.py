@@ -263,6 +263,8 @@ def test_random_states_converge_in_the_sampled_loop(designs, limits, name):
 
 @pytest.mark.slow
 def test_envelope_in_sampled_set_certifies_and_refuses():
+    from dataclasses import replace
+
     from corridornav.analysis.invariant import envelope_in_sampled_set
     from corridornav.analysis.region import check_certified_region
 
@@ -283,6 +285,13 @@ def test_envelope_in_sampled_set_certifies_and_refuses():
     # ... and a heading envelope at the wall clearance (the robot may face the wall there)
     r = envelope_in_sampled_set(load_gains("paper"), lim, (lim.clearance, 0.2))
     assert not r["holds"] and "short of" in r["note"]
+    # a round footprint: the cells stop a cell short of the clearance and the tangent phi = 0 segment is proved
+    # piece by piece; a segment reaching past the clearance is refused at its first held arc
+    round_ = replace(lim, footprint=None)
+    r = envelope_in_sampled_set(strong, round_, (round_.clearance, 0.0))
+    assert r["holds"] and r["x_certified_by_cells"] < round_.clearance and r["pieces"] == 16
+    r = envelope_in_sampled_set(strong, round_, (round_.clearance + 0.005, 0.0))
+    assert not r["holds"] and r["failed_piece"] is not None and r["failed_piece"][1] > round_.clearance
 
 
 def test_tangent_segment_first_period_turns_inward():
