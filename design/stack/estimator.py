@@ -326,7 +326,11 @@ class Estimator:
         self._wide = np.zeros(n, dtype=int)
         self._follow = np.full(n, {"left": 1.0, "right": -1.0, None: 0.0}[self.mode.side])
         self._lost = np.zeros(n)
-        self._end_seen = np.zeros(n, dtype=bool)
+        # per side: the wall seen to end (``_ended``), its front transducer has lost it (``_gone``), the rear
+        # one has read no wall since (``_broke``: no end, a blinded pair)
+        self._ended = {side: np.zeros(n, dtype=bool) for side in ("left", "right")}
+        self._gone = {side: np.zeros(n, dtype=bool) for side in ("left", "right")}
+        self._broke = {side: np.zeros(n, dtype=bool) for side in ("left", "right")}
         self._open = {"left": np.zeros(n, dtype=int), "right": np.zeros(n, dtype=int)}
 
     @property
@@ -452,7 +456,7 @@ class Estimator:
         if self.mode is not Mode.CORRIDOR:
             followed = np.where(self._follow > 0, s.side_valid["left"], s.side_valid["right"])
             self._lost = np.where(followed | (self._turn != 0), 0.0, self._lost + dt)
-            self._track_wall_end(r, followed)
+        self._track_wall_ends(r, fresh, s)
         if self.corner_switch and st.kind != "sonar":
             switched = self._switch_corner(r, s) if self.mode is not Mode.CORRIDOR else self._switch_junction(r, s)
         if len(self._geoms) == 2 and st.kind != "sonar":
@@ -689,7 +693,8 @@ class Estimator:
         # the end of the followed wall and a wall ahead: turn round the end, toward the old side, and
         # follow the wall ahead on the other side (the paper's second experiment)
         convex = ahead & (d_front <= self._wall_distance + st.corner_distance) & (np.abs(x_f[:, 1]) < math.pi / 4)
-        convex &= (self._lost > self.robot.sonar.fire_period) & (len(self._geoms) == 2) & ~front & self._end_seen
+        end_seen = np.where(left, self._ended["left"], self._ended["right"])
+        convex &= (self._lost > self.robot.sonar.fire_period) & (len(self._geoms) == 2) & ~front & end_seen
         if np.any(convex):
             turn = np.where(convex, self._follow, turn)
             self._follow = np.where(convex, -self._follow, self._follow)
@@ -708,27 +713,35 @@ class Estimator:
             self._turn = np.where(front, turn, self._turn)  # the avoidance turns this way until the new wall is seen
         return switched
 
-    def _track_wall_end(self, r: np.ndarray, followed: np.ndarray) -> None:
-        """Wall modes: whether the followed wall was seen to *end* (its pair's front transducer lost it first).
+    def _track_wall_ends(self, r: np.ndarray, fresh: np.ndarray, s: SonarState) -> None:
+        """Per side: whether its wall was seen to *end* (``self._ended``), cleared once the pair sees a wall again.
 
-        A wall's end passes the followed side's transducers front to rear: for ``d / u`` seconds
-        (0.75 s on a Pioneer at 0.3 m/s, two or more firings) the rearmost still reads a surface within
-        ``2 d_wall`` while the foremost reads nothing that near. A blinded pair (a fault, a dropout burst)
-        loses the wall in both at once, which is no end: the convex-corner switch needs this flag (a
-        sonar fault that ended at a concave corner made a robot turn round a wall end that was not there
-        and drive away, ``paper-wall-following``). Cleared once the followed wall is seen again.
+        A wall's end passes a side pair's transducers front to rear: for ``d / u`` seconds (0.75 s on a
+        Pioneer at 0.3 m/s, two or more firings) the rear one still reads a surface within the reach
+        (``2 d_wall`` in wall modes, the tracked width in corridor mode) while the front one reads nothing
+        that near. The test uses *fresh* readings only: the front transducer's firing loses the wall, the
+        rear one's last reading then still saw it, and its next firing sees it again. A blinded pair (a
+        side-sonar fault, a dropout burst) fails this: the rear transducer's next firing reads nothing
+        either. (A first build compared the held readings: with the ring's staggered firing, a fault that
+        began between the front and the rear transducer's firings looked like a wall end, and a robot
+        following a wall turned round an end that was not there at the corner ahead, ``paper-wall-following``.)
         """
         ring = self.robot.sonar
-        near = np.isfinite(r) & (r > ring.range_min) & (r < min(2.0 * self._wall_distance, ring.range_max))
-        end = np.zeros(self.n, dtype=bool)
-        for side, sign in (("left", 1.0), ("right", -1.0)):
-            g = self._geoms.get(side)
+        reach = np.full(self.n, 2.0 * self._wall_distance) if self.mode is not Mode.CORRIDOR else self._width
+        near = np.isfinite(r) & (r > ring.range_min) & (r < np.minimum(reach, ring.range_max)[:, None])
+        for side in ("left", "right"):
+            g = self._geoms.get(side, self.geometry if self.mode is Mode.CORRIDOR else None)
             if g is None or side not in g.index:
                 continue
-            idx = g.index[side]
-            on = self._follow == sign
-            end |= on & ~near[:, idx[0]] & near[:, idx[-1]]
-        self._end_seen = np.where(followed, False, self._end_seen | end)
+            f0, f1 = g.index[side][0], g.index[side][-1]
+            gone = self._gone[side]
+            rear_near, rear_far = fresh[:, f1] & near[:, f1], fresh[:, f1] & ~near[:, f1]
+            self._ended[side] = np.where(s.side_valid[side], False, self._ended[side] | (gone & ~self._broke[side] & rear_near))
+            broke = gone & (self._broke[side] | rear_far)
+            lost, back = fresh[:, f0] & ~near[:, f0], fresh[:, f0] & near[:, f0]
+            # the rear transducer's latest reading must still see the wall when the front one loses it
+            self._broke[side] = np.where(lost & ~gone, ~near[:, f1], broke)
+            self._gone[side] = np.where(lost, True, np.where(back, False, gone))
 
     def _switch_side(self, per_side: dict[str, SonarState]) -> np.ndarray:
         """Wall modes: the followed wall lost for ``wall_lost`` s and a wall on the other side: follow that one.
@@ -747,6 +760,25 @@ class Estimator:
             self._lost = np.where(flip, 0.0, self._lost)
         return flip
 
+    def _wall_runs_on(self, r: np.ndarray, side: str, x: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """Whether a diagonal front transducer on ``side`` (heading 20-70 deg) echoes from that side's wall line ahead.
+
+        The wall is expected ``W/2 -+ x_tilde`` to the left / right of the robot's centre (the robot aligned:
+        the junction switch's own condition); an echo point ahead whose lateral offset is within
+        ``width_tolerance`` of it is the wall running on (an L-turn's outer wall), not an opening. Shape (N,).
+        """
+        ring = self.robot.sonar
+        beta = ring.poses[:, 2]
+        sgn = 1.0 if side == "left" else -1.0
+        idx = np.flatnonzero((sgn * beta > math.radians(20.0)) & (sgn * beta < math.radians(70.0)))
+        if idx.size == 0:
+            return np.zeros(self.n, dtype=bool)
+        rd = r[:, idx]
+        ok = np.isfinite(rd) & (rd > ring.range_min) & (rd < ring.range_max)
+        lateral = sgn * (ring.poses[idx, 1] + np.where(ok, rd, 0.0) * np.sin(beta[idx]))
+        expected = (W / 2 - sgn * x[:, 0])[:, None]
+        return (ok & (np.abs(lateral - expected) <= self.settings.width_tolerance)).any(axis=1)
+
     def _switch_junction(self, r: np.ndarray, s: SonarState) -> np.ndarray:
         """Corridor mode: at an L-turn or T-junction take the branch. Returns the robots switched.
 
@@ -757,6 +789,12 @@ class Estimator:
         perpendicular with the width measured so far: ``x_tilde = turn (d_front - W/2)``,
         ``phi -= turn 90 deg``; the sonar is ignored until ``|phi| < reacquire_heading``, then the
         first fix is accepted without the gate (re-acquisition).
+
+        An open side counts where its wall was seen to end (:meth:`_track_wall_ends`) or the other side's
+        pair sees its wall; with both pairs blind (a side-sonar fault: no echo reads as free space), where no
+        diagonal transducer on that side sees its wall running on ahead (:meth:`_wall_runs_on`). Before this,
+        a 3 s side-sonar fault at an L-turn took the blind wall side for the branch (``branch``, the choice
+        where both look open) and turned the robot into it.
         """
         st, ring = self.settings, self.robot.sonar
         if st.branch == "straight":
@@ -772,9 +810,16 @@ class Estimator:
             # for the direction, a side is opening once its front transducer sees nothing within W
             rf = rp[:, 0]
             is_open[side] = (self._open[side] > 0) | ~np.isfinite(rf) | (rf >= np.minimum(W, ring.range_max))
+        # an opening is credible where its wall was seen to end or the other pair sees its wall (the ring
+        # works); with both pairs blind (a side-sonar fault reads as free space), where no diagonal transducer
+        # on that side sees its wall running on ahead
+        for side, other in (("left", "right"), ("right", "left")):
+            is_open[side] &= self._ended[side] | s.side_valid[other] | ~self._wall_runs_on(r, side, x_f, W)
         # an opening counts once it has lasted a firing cycle (held readings lag by up to one), by
         # when the other side of a T-junction has opened too
-        some = (self._open["left"] >= self._confirm) | (self._open["right"] >= self._confirm)
+        some = np.zeros(self.n, dtype=bool)
+        for side in ("left", "right"):
+            some |= (self._open[side] >= self._confirm) & is_open[side]
         # aligned well inside the sonar's validity angle: a wall beside the robot would echo, so no
         # echo means an opening (at a slant, a specular wall gives none either)
         aligned = np.abs(x_f[:, 1]) < 0.5 * ring.validity_angle

@@ -127,6 +127,19 @@ def test_lone_pair_nearer_than_the_wall_is_not_the_wall(pioneer):
     assert e.used[0, 1]
 
 
+def _junction_scene(pioneer, k, left, right, rear_delay=2):
+    """The walls of the open sides end front to rear: the front transducer of a pair loses its wall at k = 20, the
+    rear one ``rear_delay`` periods later (0.23 m between them on a Pioneer, 0.8 s at 0.3 m/s); a wall ahead at 1.1 m."""
+    r = _corridor(pioneer, 0.0, front=1.1)
+    for side, keep in (("left", left), ("right", right)):
+        if not keep:
+            front_t, rear_t = SIDE[side]
+            r[0, front_t] = pioneer.sonar.range_max
+            if k >= 20 + rear_delay:
+                r[0, rear_t] = pioneer.sonar.range_max
+    return r
+
+
 @pytest.mark.parametrize("left,right,branch,turn", [(False, True, "right", 1.0), (True, False, "left", -1.0),
                                                     (False, False, "right", -1.0), (False, False, "left", 1.0)])
 def test_junction_switch(pioneer, left, right, branch, turn):
@@ -137,12 +150,63 @@ def test_junction_switch(pioneer, left, right, branch, turn):
         e = est.step(_obs(_corridor(pioneer, 0.0), k))
         assert not e.switched[0]
     for k in range(20, 30):
-        e = est.step(_obs(_corridor(pioneer, 0.0, left=left, right=right, front=1.1), k))
+        e = est.step(_obs(_junction_scene(pioneer, k, left, right), k))
         if e.switched[0]:
             break
     assert e.switched[0] and e.turn[0] == turn
     assert e.x[0, 1] == pytest.approx(-turn * math.pi / 2, abs=0.05)
     assert e.x[0, 0] == pytest.approx(turn * (1.1 - 0.7), abs=0.02)  # x_tilde = turn (d_front - W/2)
+
+
+@pytest.mark.parametrize("outer", ["right", None])
+def test_junction_with_both_pairs_blind(pioneer, outer):
+    """Both side pairs lose their walls in one firing (a side-sonar fault, no wall end seen) before a wall ahead: an
+    L-turn whose outer wall a diagonal transducer sees running on ahead turns to the other side (before: the
+    blind wall side was taken for the `branch`); with no wall running on (a T) the `branch` is taken."""
+    est = Estimator(pioneer, settings=EstimatorSettings(branch="right"))
+    est.reset(1)
+    for k in range(20):
+        est.step(_obs(_corridor(pioneer, 0.0), k))
+    blind = _corridor(pioneer, 0.0, left=False, right=False, front=1.1)
+    if outer == "right":
+        for i in (5, 6):  # -30, -50 deg: the right wall 0.7 m to the right runs on to the wall ahead
+            beta, y0 = pioneer.sonar.poses[i, 2], pioneer.sonar.poses[i, 1]
+            blind[0, i] = (0.7 + y0) / -math.sin(beta)
+    for k in range(20, 30):
+        e = est.step(_obs(blind, k))
+        if e.switched[0]:
+            break
+    assert e.switched[0] and e.turn[0] == (1.0 if outer == "right" else -1.0)
+
+
+def test_wall_end_needs_the_rear_transducer_to_fire_again(pioneer):
+    """A pair's wall is seen to end only when the rear transducer, fired after the front one lost it, still sees it."""
+    est = Estimator(pioneer)
+    est.reset(1)
+    for k in range(10):
+        est.step(_obs(_corridor(pioneer, 0.0), k))
+    front_t, rear_t = SIDE["left"]
+    r = _corridor(pioneer, 0.0)
+    r[0, front_t] = pioneer.sonar.range_max
+    fresh = np.zeros((1, pioneer.sonar.n), bool)
+    fresh[0, front_t] = True
+    est.step(Observation(t=1.0, ranges=r, fresh=fresh, wheel_speeds=np.zeros((1, 2))))
+    assert not est._ended["left"][0]  # the rear reading is the held one
+    blind = r.copy()
+    blind[0, rear_t] = pioneer.sonar.range_max
+    fresh = np.zeros((1, pioneer.sonar.n), bool)
+    fresh[0, rear_t] = True
+    est.step(Observation(t=1.1, ranges=blind, fresh=fresh, wheel_speeds=np.zeros((1, 2))))
+    est.step(Observation(t=1.2, ranges=r, fresh=fresh, wheel_speeds=np.zeros((1, 2))))
+    assert not est._ended["left"][0]  # the rear one lost it too (a blinded pair), then came back: no end
+    est.step(Observation(t=1.3, ranges=_corridor(pioneer, 0.0), fresh=np.ones((1, 16), bool), wheel_speeds=np.zeros((1, 2))))
+    fresh = np.zeros((1, pioneer.sonar.n), bool)
+    fresh[0, front_t] = True
+    est.step(Observation(t=1.4, ranges=r, fresh=fresh, wheel_speeds=np.zeros((1, 2))))
+    fresh = np.zeros((1, pioneer.sonar.n), bool)
+    fresh[0, rear_t] = True
+    est.step(Observation(t=1.5, ranges=r, fresh=fresh, wheel_speeds=np.zeros((1, 2))))
+    assert est._ended["left"][0]  # front lost, rear fired again and still sees the wall: an end
 
 
 def test_no_junction_without_a_wall_ahead_or_when_a_side_is_merely_a_door(pioneer):
