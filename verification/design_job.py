@@ -16,6 +16,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -292,6 +293,71 @@ def design_candidates(robot: RobotProfile, task: Task, *, campaign: bool = True,
                            objective=objective, progress=progress, line_search=True)
 
 
+def _job(item: tuple[str, tuple[Any, ...]]) -> Any:
+    """One unit of the design's work on a worker process: ``("verify", (gains, robot, width, envelope, seed))`` -> a
+    :class:`~corridornav.verification.verify.Report`, ``("scenario", (gains, robot, name, seed))`` -> a SimResult."""
+    kind, args = item
+    if kind == "verify":
+        gains, robot, width, env, seed = args
+        return verify(gains, robot, corridor_width=width, envelope=env, seed=seed)
+    gains, robot, name, seed = args
+    return run_scenarios(gains, robot, names=[name], seed=seed)[name]
+
+
+def _scenario_items(gains: Any, robot: RobotProfile, seed: int) -> list[tuple[str, tuple[Any, ...]]]:
+    from corridornav.sim import builtin_scenarios
+
+    return [("scenario", (gains, robot, name, seed)) for name in builtin_scenarios()]
+
+
+def _scenarios_from(items: Sequence[tuple[str, tuple[Any, ...]]], results: dict[int, Any]) -> dict[str, Any]:
+    """``{scenario name: SimResult}`` in the items' order (the order :func:`run_scenarios` gives)."""
+    return {item[1][2]: results[k] for k, item in enumerate(items)}
+
+
+class _PaperInBackground:
+    """The paper's campaign, verification and scenarios on the worker pool while the candidates are tuned.
+
+    The tuner runs in this process on one core; the pool's workers take the paper's share of the work (none of it
+    depends on the candidates) on the others. A thread of this process submits the items and collects the results
+    (it waits on the pool, so it hardly competes with the tuner for the interpreter). The results equal the
+    in-process ones: a campaign's records do not depend on the executor (tested), and verification and single
+    runs are deterministic for their seed.
+    """
+
+    def __init__(self, pool: ProcessExecutor, evaluator: SpecCampaign, paper: Any, robot: RobotProfile, width: float,
+                 env: tuple[float, float], seed: int) -> None:
+        self.env = env
+        self.timing: dict[str, float] = {}
+        self.report: Report | None = None
+        self.scenarios: dict[str, Any] = {}
+        self._error: BaseException | None = None
+        self._args = (pool, evaluator, paper, robot, width, env, seed)
+        self._thread = threading.Thread(target=self._run, name="corridornav-design-paper", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        pool, evaluator, paper, robot, width, env, seed = self._args
+        try:
+            t = time.perf_counter()
+            evaluator.prefetch([paper], seed)
+            self.timing["campaign of the paper's gains (background)"] = time.perf_counter() - t
+            t = time.perf_counter()
+            items = [("verify", (paper, robot, width, env, seed)), *_scenario_items(paper, robot, seed)]
+            results = dict(pool.run(_job, items))
+            self.report = results[0]
+            self.scenarios = _scenarios_from(items[1:], {k - 1: v for k, v in results.items() if k > 0})
+            self.timing["verify paper gains, built-in scenarios (paper) (background)"] = time.perf_counter() - t
+        except BaseException as exc:  # handed to the main thread by join()
+            self._error = exc
+
+    def join(self) -> None:
+        """Wait for the work; re-raise in this thread what failed in the background."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+
 def campaign_workers(campaign: int, workers: int | None) -> int:
     """Worker processes for a design's campaigns (see :func:`run_design`).
 
@@ -406,19 +472,37 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
         prog.step(name)
         return value
 
-    cands = timed("tune candidates", lambda: design_candidates(robot, task, campaign=bool(campaign), seed=seed,
-                                                              objective=objective, progress=prog.note))
     paper = load_gains("paper")
     width = task.corridor_width if task.corridor_width is not None else 2 * (task.wall_distance or 0.5)
-    law = cands[0].tune
-    env = (float(law.spec.x0), float(law.spec.phi0)) if law is not None else task.envelope(robot)  # the design's envelope
-    screen = _Screen(robot, width, env, seed, prog.note)
     evaluator = None
     pool = ProcessExecutor(workers) if campaign and workers > 1 else None
     if campaign:
-        evaluator = SpecCampaign(robot, campaign_spec_for(task, robot, runs=campaign, seed=seed), progress=prog.note,
-                                 executor=pool)
+        evaluator = SpecCampaign(robot, campaign_spec_for(task, robot, runs=campaign, seed=seed), executor=pool)
+    background = None
+    if pool is not None and evaluator is not None:
+        from corridornav.design.tuning.constraints import resolve_spec
+
+        spec0 = resolve_spec(robot, task)
+        background = _PaperInBackground(pool, evaluator, paper, robot, width, (float(spec0.x0), float(spec0.phi0)), seed)
+    try:
+        cands = timed("tune candidates", lambda: design_candidates(robot, task, campaign=bool(campaign), seed=seed,
+                                                                  objective=objective, progress=prog.note))
+        if background is not None:
+            t_wait = time.perf_counter()
+            background.join()
+            timing.update(background.timing)
+            timing["waited for the background work"] = time.perf_counter() - t_wait
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
+    if evaluator is not None:
+        evaluator.progress = prog.note
+    law = cands[0].tune
+    env = (float(law.spec.x0), float(law.spec.phi0)) if law is not None else task.envelope(robot)  # the design's envelope
+    screen = _Screen(robot, width, env, seed, prog.note)
     camp = camp_p = None
+    scen: dict[str, Any] | None = None
     try:
         chosen, selection = timed(
             f"campaign the candidates ({campaign} runs each, stopped once one cannot qualify), verify the first that "
@@ -428,6 +512,9 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
             camp_p = evaluator.prefetch([paper], seed)[0]
             if evaluator.has(chosen.gains, seed):  # a candidate never campaigned has none
                 camp = evaluator.prefetch([chosen.gains], seed)[0]
+        if chosen.tune is not None and pool is not None:
+            items = _scenario_items(chosen.gains, robot, seed)  # the candidate's gains (its avoidance constants too)
+            scen = timed("built-in scenarios (designed)", lambda: _scenarios_from(items, dict(pool.run(_job, items))))
     finally:
         if pool is not None:
             pool.close()
@@ -436,9 +523,18 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
         raise ConfigError("design: the chosen candidate carries no tuning record")
     gains = tuned.gains
     rep = screen.report(gains)  # verified before its campaign: reused
-    paper_rep = timed("verify paper gains", lambda: verify(paper, robot, corridor_width=width, envelope=env, seed=seed))
-    scen = timed("built-in scenarios (designed)", lambda: run_scenarios(gains, robot, seed=seed))
-    scen_p = timed("built-in scenarios (paper)", lambda: run_scenarios(paper, robot, seed=seed))
+    if background is not None and background.env == env and background.report is not None:
+        paper_rep = background.report
+        prog.step("verify paper gains")
+    else:  # the design's envelope is not the one the background verified against (not the case for a built-in task)
+        paper_rep = timed("verify paper gains", lambda: verify(paper, robot, corridor_width=width, envelope=env, seed=seed))
+    if background is not None:
+        scen_p = background.scenarios
+        prog.step("built-in scenarios (paper)")
+    else:
+        scen_p = timed("built-in scenarios (paper)", lambda: run_scenarios(paper, robot, seed=seed))
+    if scen is None:
+        scen = timed("built-in scenarios (designed)", lambda: run_scenarios(gains, robot, seed=seed))
     if camp_p is not None:
         paper_rep = with_claim(paper_rep, deployed_safety_claim(camp_p, target), camp_p)
     rep = with_claim(rep, deployed_safety_claim(camp, target), camp) if camp is not None else with_claim(

@@ -53,6 +53,36 @@ def test_design_default_writes_everything(tmp_path, capsys):
     assert json.loads((tmp_path / "v.json").read_text())["gains"]["name"] == data["gains"]["name"]
 
 
+def _without_times(x):
+    """A report.json / campaign.json without what depends on the clock (durations, the command line)."""
+    if isinstance(x, dict):
+        return {k: _without_times(v) for k, v in x.items()
+                if k not in ("seconds", "build_seconds", "timing", "command") and not k.endswith("_seconds")}
+    if isinstance(x, list):
+        return [_without_times(v) for v in x]
+    return x
+
+
+@pytest.mark.slow
+def test_design_on_worker_processes_equals_in_process(tmp_path):
+    """With --workers 2 the paper's campaign, verification and scenarios run on the pool while the candidates are
+    tuned, and the designed gains' scenarios on the pool after: every result equals the in-process run."""
+    outs = {}
+    for w in ("1", "2"):
+        outs[w] = tmp_path / f"w{w}"
+        assert main(["design", "--out", str(outs[w]), "--campaign", "8", "--quiet", "--workers", w]) == 1
+    data = {w: json.loads((o / "report.json").read_text()) for w, o in outs.items()}
+    assert "campaign of the paper's gains (background)" in data["2"]["timing"]
+    assert "campaign of the paper's gains (background)" not in data["1"]["timing"]
+    a, b = _without_times(data["1"]), _without_times(data["2"])
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key] == b[key], key
+    for f in sorted(p.name for p in (outs["1"] / "runs").glob("*.json")):
+        assert _without_times(json.loads((outs["1"] / "runs" / f).read_text())) == \
+            _without_times(json.loads((outs["2"] / "runs" / f).read_text())), f
+
+
 @pytest.mark.slow
 def test_verify_campaign_adds_deployed_safety(tmp_path):
     r = run("verify", "--campaign", "3", "--json", str(tmp_path / "v.json"))
