@@ -26,7 +26,10 @@ Dask Development Team, "Dask: Library for dynamic task scheduling" (2016), https
 
 from __future__ import annotations
 
+import os
 import re
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol
 
@@ -87,6 +90,22 @@ def _distributed() -> Any:
     return distributed
 
 
+def _exit_with_parent(parent: int, period: float = 1.0) -> None:
+    """Worker initializer: a daemon thread ends the worker once its parent process is gone.
+
+    A pool's workers wait for work on a pipe; when the parent is killed (``SIGKILL``, ``SIGTERM`` without cleanup)
+    nothing tells them, and they were left running (measured: two idle workers 17 minutes after their ``design``
+    was killed). Polling ``os.getppid()`` (re-parented once the parent dies) costs nothing measurable.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="corridornav-parent-watch", daemon=True).start()
+
+
 class ProcessExecutor:
     """Items on a pool of worker processes of this machine (``concurrent.futures``, start method ``spawn``).
 
@@ -121,7 +140,8 @@ class ProcessExecutor:
         import multiprocessing as mp
 
         if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
+                                                initializer=_exit_with_parent, initargs=(os.getpid(),))
         todo = iter(enumerate(items))
         running: dict[Any, int] = {}
 

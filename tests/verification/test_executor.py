@@ -263,3 +263,45 @@ def test_worker_processes_bad_input():
         with pytest.raises(ConfigError, match=r"design --workers: expected a positive integer, got "):
             campaign_workers(300, bad)
     assert campaign_workers(8, None) == 1 and campaign_workers(300, 3) == 3
+
+
+def test_process_workers_exit_when_their_parent_is_killed(tmp_path):
+    """A killed parent leaves no pool workers behind (they were left running before)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import os, sys, time\n"
+        "from corridornav.verification.executor import ProcessExecutor\n"
+        "def pid(_):\n    return os.getpid()\n"
+        "if __name__ == '__main__':\n"
+        "    ex = ProcessExecutor(2)\n"
+        "    pids = sorted(v for _, v in ex.run(pid, [0, 1, 2, 3]))\n"
+        "    print(' '.join(map(str, set(pids))), flush=True)\n"
+        "    time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, cwd=tmp_path)
+    workers = [int(v) for v in p.stdout.readline().split()]
+    assert workers
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(timeout=10)
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        # a zombie (exited, not yet reaped by its new parent) counts as gone
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split(")")[-1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and any(alive(w) for w in workers):
+        time.sleep(0.2)
+    assert not any(alive(w) for w in workers)
