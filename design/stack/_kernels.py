@@ -61,6 +61,33 @@ def _law_sinc(x):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def predict_one(y0, y1, a, b, c, d, f00, f01, f10, f11, q00, q01, q10, q11, v0, v1, has_x_pred):  # pragma: no cover
+    """Eq. (24) for one robot (the body of :func:`predict_information2`), scalars in, scalars out.
+
+    Returns ``(y0, y1, Y00, Y01, Y10, Y11)`` of the prediction; ``(v0, v1)`` is ``f(x)``, read when ``has_x_pred``.
+    """
+    det = a * d - b * c
+    p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det  # P(k-1) = Y^-1
+    # G = F P, then F P F^T + Q
+    g00 = f00 * p00 + f01 * p10
+    g01 = f00 * p01 + f01 * p11
+    g10 = f10 * p00 + f11 * p10
+    g11 = f10 * p01 + f11 * p11
+    s00 = g00 * f00 + g01 * f01 + q00
+    s01 = g00 * f10 + g01 * f11 + q01
+    s10 = g10 * f00 + g11 * f01 + q10
+    s11 = g10 * f10 + g11 * f11 + q11
+    det = s00 * s11 - s01 * s10
+    q00, q01, q10, q11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+    if not has_x_pred:  # L y = Y+ F P y = Y+ F x
+        x0 = p00 * y0 + p01 * y1
+        x1 = p10 * y0 + p11 * y1
+        v0 = f00 * x0 + f01 * x1
+        v1 = f10 * x0 + f11 * x1
+    return q00 * v0 + q01 * v1, q10 * v0 + q11 * v1, q00, q01, q10, q11
+
+
+@njit(cache=True)
 def predict_information2(y, Y, F, Q, x_pred, has_x_pred):  # pragma: no cover - compiled
     """Eq. (24) for ``N`` 2-state filters: ``Y+ = [F Y^-1 F^T + Q]^-1``; ``y+ = Y+ x_pred`` or ``L y``.
 
@@ -81,32 +108,29 @@ def predict_information2(y, Y, F, Q, x_pred, has_x_pred):  # pragma: no cover - 
     yo = np.empty((n, 2))
     Yo = np.empty((n, 2, 2))
     for i in range(n):
-        a, b, c, d = Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1]
-        det = a * d - b * c
-        p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det  # P(k-1) = Y^-1
-        f00, f01, f10, f11 = F[i, 0, 0], F[i, 0, 1], F[i, 1, 0], F[i, 1, 1]
-        # G = F P, then F P F^T + Q
-        g00 = f00 * p00 + f01 * p10
-        g01 = f00 * p01 + f01 * p11
-        g10 = f10 * p00 + f11 * p10
-        g11 = f10 * p01 + f11 * p11
-        s00 = g00 * f00 + g01 * f01 + Q[i, 0, 0]
-        s01 = g00 * f10 + g01 * f11 + Q[i, 0, 1]
-        s10 = g10 * f00 + g11 * f01 + Q[i, 1, 0]
-        s11 = g10 * f10 + g11 * f11 + Q[i, 1, 1]
-        det = s00 * s11 - s01 * s10
-        q00, q01, q10, q11 = s11 / det, -s01 / det, -s10 / det, s00 / det
-        Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = q00, q01, q10, q11
-        if has_x_pred:
-            v0, v1 = x_pred[i, 0], x_pred[i, 1]
-        else:  # L y = Y+ F P y = Y+ F x
-            x0 = p00 * y[i, 0] + p01 * y[i, 1]
-            x1 = p10 * y[i, 0] + p11 * y[i, 1]
-            v0 = f00 * x0 + f01 * x1
-            v1 = f10 * x0 + f11 * x1
-        yo[i, 0] = q00 * v0 + q01 * v1
-        yo[i, 1] = q10 * v0 + q11 * v1
+        yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = predict_one(
+            y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1], F[i, 0, 0], F[i, 0, 1], F[i, 1, 0],
+            F[i, 1, 1], Q[i, 0, 0], Q[i, 0, 1], Q[i, 1, 0], Q[i, 1, 1], x_pred[i, 0], x_pred[i, 1], has_x_pred)
     return yo, Yo
+
+
+@njit(cache=True)
+def observation_one(z0, z1, a, b, c, d, m0, m1):  # pragma: no cover - compiled
+    """Eq. (26) with ``H = I`` for one robot (the body of :func:`observation_information2`).
+
+    Returns ``(i0, i1, I00, I01, I10, I11)``; zeros for the unobserved components.
+    """
+    if m0 and m1:
+        det = a * d - b * c
+        r00, r01, r10, r11 = d / det, -b / det, -c / det, a / det
+        return r00 * z0 + r01 * z1, r10 * z0 + r11 * z1, r00, r01, r10, r11
+    if m0:
+        r00 = 1.0 / a
+        return r00 * z0 + 0.0 * 0.0, 0.0, r00, 0.0, 0.0, 0.0
+    if m1:
+        r11 = 1.0 / d
+        return 0.0, 0.0 * 0.0 + r11 * z1, 0.0, 0.0, 0.0, r11
+    return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
 @njit(cache=True)
@@ -131,22 +155,8 @@ def observation_information2(z, R, mask):  # pragma: no cover - compiled
     io = np.zeros((n, 2))
     Io = np.zeros((n, 2, 2))
     for k in range(n):
-        m0, m1 = mask[k, 0], mask[k, 1]
-        if m0 and m1:
-            a, b, c, d = R[k, 0, 0], R[k, 0, 1], R[k, 1, 0], R[k, 1, 1]
-            det = a * d - b * c
-            r00, r01, r10, r11 = d / det, -b / det, -c / det, a / det
-            Io[k, 0, 0], Io[k, 0, 1], Io[k, 1, 0], Io[k, 1, 1] = r00, r01, r10, r11
-            io[k, 0] = r00 * z[k, 0] + r01 * z[k, 1]
-            io[k, 1] = r10 * z[k, 0] + r11 * z[k, 1]
-        elif m0:
-            r00 = 1.0 / R[k, 0, 0]
-            Io[k, 0, 0] = r00
-            io[k, 0] = r00 * z[k, 0] + 0.0 * 0.0
-        elif m1:
-            r11 = 1.0 / R[k, 1, 1]
-            Io[k, 1, 1] = r11
-            io[k, 1] = 0.0 * 0.0 + r11 * z[k, 1]
+        io[k, 0], io[k, 1], Io[k, 0, 0], Io[k, 0, 1], Io[k, 1, 0], Io[k, 1, 1] = observation_one(
+            z[k, 0], z[k, 1], R[k, 0, 0], R[k, 0, 1], R[k, 1, 0], R[k, 1, 1], mask[k, 0], mask[k, 1])
     return io, Io
 
 
@@ -156,6 +166,28 @@ def _tri(x, lo, hi, n_sets, j):  # pragma: no cover - compiled
     x = min(max(x, lo), hi)
     h = (hi - lo) / (n_sets - 1)
     return max(0.0, 1.0 - abs(x - (lo + h * j)) / h)
+
+
+@njit(cache=True)
+def fuzzy_one(p, d, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pragma: no cover - compiled
+    """Table 1's ``(R1, R2)`` for one robot (the body of :func:`fuzzy_factors`)."""
+    if math.isnan(p):
+        p = math.inf
+    if math.isnan(d):
+        d = math.inf
+    d = abs(d)
+    tot = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    for a in range(4):
+        md = _tri(d, d_lo, d_hi, 4, a)
+        for b in range(2):
+            mp = _tri(p, p_lo, p_hi, 2, b)
+            w = min(md, mp) if use_min else md * mp
+            tot += w
+            s1 += w * c1[a, b]
+            s2 += w * c2[a, b]
+    return s1 / tot, s2 / tot
 
 
 @njit(cache=True)
@@ -181,27 +213,46 @@ def fuzzy_factors(product, diff, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pr
     r1 = np.empty(n)
     r2 = np.empty(n)
     for k in range(n):
-        p = product[k]
-        d = diff[k]
-        if math.isnan(p):
-            p = math.inf
-        if math.isnan(d):
-            d = math.inf
-        d = abs(d)
-        tot = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for a in range(4):
-            md = _tri(d, d_lo, d_hi, 4, a)
-            for b in range(2):
-                mp = _tri(p, p_lo, p_hi, 2, b)
-                w = min(md, mp) if use_min else md * mp
-                tot += w
-                s1 += w * c1[a, b]
-                s2 += w * c2[a, b]
-        r1[k] = s1 / tot
-        r2[k] = s2 / tot
+        r1[k], r2[k] = fuzzy_one(product[k], diff[k], p_lo, p_hi, d_lo, d_hi, c1, c2, use_min)
     return r1, r2
+
+
+@njit(cache=True)
+def odometry_one(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compiled
+    """Eq. (20) for one robot (the body of :func:`odometry_step_nb`): ``(x_tilde, phi)`` after the period."""
+    po = phi + omega * dt
+    if exact:
+        half = omega * dt / 2
+        return x_tilde + u * dt * math.sin(phi + half) * _np_sinc_pi(half), po
+    return x_tilde + u * dt * math.sin(po), po
+
+
+@njit(cache=True)
+def jacobian01_one(phi, u, omega, dt, exact):  # pragma: no cover - compiled
+    """The one non-trivial entry ``F[0, 1]`` of eq. (20)'s Jacobian for one robot (``F[0, 0] = F[1, 1] = 1``)."""
+    if exact:
+        half = omega * dt / 2
+        return u * dt * math.cos(phi + half) * _np_sinc_pi(half)
+    return u * dt * math.cos(phi + omega * dt)
+
+
+@njit(cache=True)
+def noise_one(phi, v_l, v_r, dt, b, wheel_noise, q_tick, radius_error, track_error, f0, f1):  # pragma: no cover
+    """``(Q00, Q01, Q11)`` of eq. (24)'s process noise for one robot (the body of :func:`odometry_noise_nb`)."""
+    qt2 = q_tick**2
+    sl = v_l * dt
+    sr = v_r * dt
+    vl = (wheel_noise * abs(sl)) ** 2 + qt2
+    vr = (wheel_noise * abs(sr)) ** 2 + qt2
+    ds = (sl + sr) / 2
+    dth = (sr - sl) / b
+    var_s = (vl + vr) / 4
+    var_t = (vl + vr) / b**2 + (2 * radius_error * abs(ds) / b) ** 2 + (track_error * dth) ** 2
+    cov_st = (vr - vl) / (2 * b)
+    a = math.sin(phi + dth / 2)
+    c = ds * math.cos(phi + dth / 2) / 2
+    return (a * a * var_s + 2 * a * c * cov_st + c * c * var_t + f0**2 * dt, a * cov_st + c * var_t,
+            var_t + f1**2 * dt)
 
 
 @njit(cache=True)
@@ -211,12 +262,7 @@ def odometry_step_nb(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - c
     xo = np.empty(n)
     po = np.empty(n)
     for i in range(n):
-        po[i] = phi[i] + omega[i] * dt
-        if exact:
-            half = omega[i] * dt / 2
-            xo[i] = x_tilde[i] + u[i] * dt * math.sin(phi[i] + half) * _np_sinc_pi(half)
-        else:
-            xo[i] = x_tilde[i] + u[i] * dt * math.sin(po[i])
+        xo[i], po[i] = odometry_one(x_tilde[i], phi[i], u[i], omega[i], dt, exact)
     return xo, po
 
 
@@ -228,11 +274,7 @@ def odometry_jacobian_nb(phi, u, omega, dt, exact):  # pragma: no cover - compil
     for i in range(n):
         F[i, 0, 0] = 1.0
         F[i, 1, 1] = 1.0
-        if exact:
-            half = omega[i] * dt / 2
-            F[i, 0, 1] = u[i] * dt * math.cos(phi[i] + half) * _np_sinc_pi(half)
-        else:
-            F[i, 0, 1] = u[i] * dt * math.cos(phi[i] + omega[i] * dt)
+        F[i, 0, 1] = jacobian01_one(phi[i], u[i], omega[i], dt, exact)
     return F
 
 
@@ -241,23 +283,13 @@ def odometry_noise_nb(phi, wheels, dt, b, wheel_noise, q_tick, radius_error, tra
     """Process noise ``Q`` of eq. (24) for one period, shape (N, 2, 2) (see :func:`.odometry.odometry_noise`)."""
     n = phi.shape[0]
     Q = np.empty((n, 2, 2))
-    qt2 = q_tick**2
     for i in range(n):
-        sl = wheels[i, 0] * dt
-        sr = wheels[i, 1] * dt
-        vl = (wheel_noise * abs(sl)) ** 2 + qt2
-        vr = (wheel_noise * abs(sr)) ** 2 + qt2
-        ds = (sl + sr) / 2
-        dth = (sr - sl) / b
-        var_s = (vl + vr) / 4
-        var_t = (vl + vr) / b**2 + (2 * radius_error * abs(ds) / b) ** 2 + (track_error * dth) ** 2
-        cov_st = (vr - vl) / (2 * b)
-        a = math.sin(phi[i] + dth / 2)
-        c = ds * math.cos(phi[i] + dth / 2) / 2
-        Q[i, 0, 0] = a * a * var_s + 2 * a * c * cov_st + c * c * var_t + f0**2 * dt
-        Q[i, 0, 1] = a * cov_st + c * var_t
-        Q[i, 1, 0] = Q[i, 0, 1]
-        Q[i, 1, 1] = var_t + f1**2 * dt
+        q00, q01, q11 = noise_one(phi[i], wheels[i, 0], wheels[i, 1], dt, b, wheel_noise, q_tick, radius_error, track_error,
+                                  f0, f1)
+        Q[i, 0, 0] = q00
+        Q[i, 0, 1] = q01
+        Q[i, 1, 0] = q01
+        Q[i, 1, 1] = q11
     return Q
 
 
@@ -280,16 +312,20 @@ def law_commands(x_tilde, phi, k1, k2, a1, a2, k, u_d):  # pragma: no cover - co
 
 
 @njit(cache=True)
+def state_one(y0, y1, a, b, c, d):  # pragma: no cover - compiled
+    """``(x0, x1, P00, P01, P10, P11)`` of ``(Y^-1 y, Y^-1)`` for one robot (the body of :func:`state_from_info2`)."""
+    det = a * d - b * c
+    p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det
+    return p00 * y0 + p01 * y1, p10 * y0 + p11 * y1, p00, p01, p10, p11
+
+
+@njit(cache=True)
 def state_from_info2(y, Y):  # pragma: no cover - compiled
     """``(x, P) = (Y^-1 y, Y^-1)`` for ``N`` 2-state filters (closed-form inverse), shapes (N, 2), (N, 2, 2)."""
     n = y.shape[0]
     x = np.empty((n, 2))
     P = np.empty((n, 2, 2))
     for i in range(n):
-        a, b, c, d = Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1]
-        det = a * d - b * c
-        p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det
-        P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1] = p00, p01, p10, p11
-        x[i, 0] = p00 * y[i, 0] + p01 * y[i, 1]
-        x[i, 1] = p10 * y[i, 0] + p11 * y[i, 1]
+        x[i, 0], x[i, 1], P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1] = state_one(
+            y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1])
     return x, P

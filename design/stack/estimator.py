@@ -30,12 +30,12 @@ from corridornav.analysis.law import wall_error
 
 from ..robot import RobotProfile
 from .fuzzy import FuzzyCovariance
-from .information_filter import DecentralizedInformationFilter, info_from_state, observation_information
+from .information_filter import DecentralizedInformationFilter, info_from_state, inv2, observation_information
 from .interface import Mode, Observation
 from .odometry import body_velocity, check_wheel_speeds, odometry_jacobian, odometry_noise, odometry_step
 from .sonar_state import SonarState, check_ranges, side_geometry, sonar_covariance, sonar_state
 
-__all__ = ["BRANCHES", "ESTIMATORS", "Estimate", "Estimator", "EstimatorSettings"]
+__all__ = ["BACKENDS", "BRANCHES", "ESTIMATORS", "Estimate", "Estimator", "EstimatorSettings"]
 
 #: ``fuzzy``: information filter with Table 1's covariances; ``fixed``: the model covariances
 #: (R1 = R2 = 1); ``sonar``: the latest valid sonar states, held; ``odometry``: dead reckoning.
@@ -44,6 +44,15 @@ ESTIMATORS = ("fuzzy", "fixed", "sonar", "odometry")
 #: T-junction; an L-turn takes its only open side), or ``"straight"``: keep the corridor, never switch (a
 #: corridor with side branches and doors, the paper's first experiment).
 BRANCHES = ("right", "left", "straight")
+#: How :meth:`Estimator.step` runs: the numba kernel of one period, or the numpy reference (its oracle).
+BACKENDS = ("compiled", "reference")
+
+
+def _estimator_kernels() -> Any:
+    """The compiled period (imported on first use: numba loads only when an estimator runs compiled)."""
+    from . import _estimator_kernels as k
+
+    return k
 
 
 def _positive(value: Any, where: str, unit: str) -> float:
@@ -133,6 +142,12 @@ class EstimatorSettings:
         Corridor mode: where one side is open (a door, a branch) ``x_tilde`` is measured from the other
         wall and the tracked width (default True; see ``Estimator._one_sided_x``). False: only two-sided
         fixes measure it (the paper's eq. 18).
+    backend : {"compiled", "reference"}
+        ``"compiled"`` (default): one numba kernel runs the period for all robots
+        (:mod:`._estimator_kernels`) where the ring's side transducers are one pair per side (the closed form of
+        eqs. 16-18, a Pioneer's ring; other rings run the reference, :attr:`Estimator.backend` says which runs);
+        ``"reference"``: the numpy implementation, the kernel's oracle (the two agree to the last bit on the
+        built-in scenarios, ``tests/design/stack/test_estimator_kernel.py``).
     """
 
     kind: str = "fuzzy"
@@ -159,6 +174,7 @@ class EstimatorSettings:
     side_switch: bool = True
     wall_lost: float = 1.0
     one_sided_x: bool = True
+    backend: str = "compiled"
 
     def __post_init__(self) -> None:
         w = "EstimatorSettings"
@@ -166,6 +182,8 @@ class EstimatorSettings:
             raise ValueError(f"{w}.kind: expected one of {', '.join(ESTIMATORS)}, got {self.kind!r}")
         if self.scheme not in ("exact", "paper"):
             raise ValueError(f"{w}.scheme: expected 'exact' or 'paper', got {self.scheme!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"{w}.backend: expected one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.branch not in BRANCHES:
             raise ValueError(f"{w}.branch: expected one of {', '.join(BRANCHES)}, got {self.branch!r}")
         if self.gate is not None and not (0 < float(self.gate) < 1):
@@ -294,6 +312,12 @@ class Estimator:
         self.filter = DecentralizedInformationFilter(2)
         self.n = 0
         self._t: float | None = None
+        g = self.geometry
+        compiled = st.backend == "compiled" and g.closed_form and all(len(g.index.get(k, ())) == 2 for k in ("left", "right"))
+        #: What runs :meth:`step`: ``"compiled"`` or ``"reference"`` (``settings.backend``, or the reference for a ring
+        #: without one side pair per side).
+        self.backend = "compiled" if compiled else "reference"
+        self._kernel_args = self._kernel_constants() if compiled else ()
 
     # ------------------------------------------------------------------ state
     def reset(self, n: int, initial_state: np.ndarray | None = None) -> None:
@@ -421,6 +445,75 @@ class Estimator:
         """
         r, fresh, wheels, dt = self.check(obs)
         self._t = float(obs.t)
+        if self.backend == "compiled":
+            return self._step_compiled(r, fresh, wheels, dt)
+        return self._step_reference(r, fresh, wheels, dt)
+
+    def _step_compiled(self, r: np.ndarray, fresh: np.ndarray, wheels: np.ndarray, dt: float) -> Estimate:
+        """:meth:`step` as one numba kernel over the robots (:func:`._estimator_kernels.estimator_step`)."""
+        k = _estimator_kernels()
+        ic, c, idx, front_idx, front_x, front_cos, c1, c2 = self._kernel_args
+        # eq. (18)'s asin from numpy, as the reference computes it (see the kernels' module docstring)
+        tab = np.arcsin(k.pair_sines(r, idx, c))
+        f = self.filter
+        fo, bo, P, y, Y, y_pred, Y_pred = k.estimator_step(
+            r, fresh, wheels, dt, tab, f.y, f.Y, self._age, self._interval, self._held, self._held_P, self._rejects,
+            self._locked, self._await_new_wall, self._turn, self._width, self._wide, self._follow, self._lost,
+            self._end_seen, self._open["left"], self._open["right"], ic, c, idx, front_idx, front_x, front_cos, c1, c2)
+        f.y, f.Y, f.y_pred, f.Y_pred = y, Y, y_pred, Y_pred
+        sonar = SonarState(d_left=fo[4], d_right=fo[5], diff=fo[6], phi=fo[7], x_tilde=fo[8], valid=bo[0:2].T,
+                           side_valid={"left": bo[2], "right": bo[3]})
+        return Estimate(x=fo[0:2].T, P=P, sonar=sonar, x_odo=fo[2:4].T, used=bo[4:6].T, rejected=bo[6:8].T,
+                        relocalised=bo[8:10].T, switched=bo[10], turn=self._turn.copy(), follow=self._follow.copy(),
+                        wall_lost=bo[11], r1=fo[9], r2=fo[10], weight_sonar=fo[11])
+
+    def _kernel_constants(self) -> tuple[np.ndarray, ...]:
+        """The constant arguments of the compiled step (:data:`._estimator_kernels.FLOAT_CONSTANTS`, ...)."""
+        k = _estimator_kernels()
+        st, ring, g, robot = self.settings, self.robot.sonar, self.geometry, self.robot
+        om = robot.odometry
+        d_wall = float(self.d_wall) if self.d_wall is not None else 0.0
+        side = self.mode.side
+        values = {
+            "range_min": ring.range_min, "range_max": ring.range_max, "sin_max": math.sin(st.max_heading),
+            "spacing_left": g.spacing["left"], "spacing_right": g.spacing["right"],
+            "xs_left": 1.0 * g.x_mean["left"], "xs_right": -1.0 * g.x_mean["right"],
+            "y_left": g.y_mean["left"], "y_right": g.y_mean["right"],
+            "far_left": ring.range_max + g.y_mean["left"], "far_right": ring.range_max + g.y_mean["right"],
+            "diff_d": (g.spacing["left"] + g.spacing["right"]) / 2 if side is None else g.spacing[side],
+            "gx_a": -(g.x_mean["right"] + g.x_mean["left"]), "gx_b": g.y_mean["right"] - g.y_mean["left"],
+            "d_wall": d_wall, "two_d_wall": 2 * d_wall, "near_max": min(2.0 * d_wall, ring.range_max),
+            "noise_rel": ring.noise_rel, "sonar_floor": st.sonar_floor, "reuse": self._reuse,
+            "width_tolerance": st.width_tolerance, "one_sided_var": (st.width_tolerance / 2) ** 2 / 4.0,
+            "threshold": self._threshold if self._threshold is not None else 0.0,
+            "reacquire": st.reacquire_heading, "corner_reach": d_wall + st.corner_distance,
+            "corner_fallback": st.corner_fallback, "heading_var": st.corner_heading_std**2,
+            "corner_x_std": st.corner_x_std, "initial_x_std": st.initial_std[0], "junction_reach": st.junction_reach,
+            "wall_lost": st.wall_lost, "fire_period": ring.fire_period, "half_validity": 0.5 * ring.validity_angle,
+            "front_spread": st.front_spread, "track_width": robot.track_width, "wheel_noise": om.wheel_noise,
+            "q_tick": 2 * math.pi * robot.wheel_radius / om.ticks_per_rev / math.sqrt(12.0),
+            "radius_error": om.radius_error, "track_error": om.track_error, "floor_x": st.process_floor[0],
+            "floor_phi": st.process_floor[1], "product_lo": self.fuzzy.product_range[0],
+            "product_hi": self.fuzzy.product_range[1], "diff_lo": self.fuzzy.diff_range[0],
+            "diff_hi": self.fuzzy.diff_range[1],
+        }
+        ints = {
+            "mode": {"corridor": 0, "wall-left": 1, "wall-right": 2}[self.mode.value],
+            "kind": ESTIMATORS.index(st.kind), "gate": int(self._threshold is not None),
+            "gate_reset": st.gate_reset or 0, "gate_reset_x": st.gate_reset_x or 0,
+            "corner_switch": int(self.corner_switch), "n_geoms": len(self._geoms), "one_sided_x": int(st.one_sided_x),
+            "branch": {"right": 0, "left": 1, "straight": 2}[st.branch], "exact": int(st.scheme == "exact"),
+            "tnorm_min": int(self.fuzzy.tnorm == "min"), "confirm": self._confirm,
+        }
+        c = np.array([float(values[name]) for name in k.FLOAT_CONSTANTS])
+        ic = np.array([int(ints[name]) for name in k.INT_CONSTANTS], dtype=np.int64)
+        idx = np.array([*g.index["left"], *g.index["right"]], dtype=np.int64)
+        fr = self._front.astype(np.int64)
+        c1, c2 = self.fuzzy.consequents
+        return ic, c, idx, fr, np.ascontiguousarray(ring.poses[fr, 0], dtype=float), np.cos(ring.poses[fr, 2]), c1, c2
+
+    def _step_reference(self, r: np.ndarray, fresh: np.ndarray, wheels: np.ndarray, dt: float) -> Estimate:
+        """:meth:`step` in numpy: the compiled kernel's oracle (and the path of rings without side pairs)."""
         st = self.settings
         interval = np.where(np.isfinite(self._age), np.round((self._age + dt) / dt), self._reuse)
         self._interval = np.where(fresh, np.maximum(interval, 1.0), self._interval)
@@ -635,7 +728,7 @@ class Estimator:
                 widen[:, 0, 0] = np.where(reloc[:, 0], nu[:, 0] ** 2, 0.0)
                 widen[:, 1, 1] = np.where(reloc[:, 1], nu[:, 1] ** 2, 0.0)
                 any_r = np.asarray(reloc.any(axis=1))
-                Yn = np.linalg.inv(P_pred + widen)
+                Yn = inv2(P_pred + widen)
                 self.filter.Y_pred = np.where(any_r[:, None, None], Yn, self.filter.Y_pred)
                 self.filter.y_pred = np.where(any_r[:, None], np.einsum("nij,nj->ni", Yn, x_odo), self.filter.y_pred)
                 self._rejects = np.where(reloc, 0, self._rejects)

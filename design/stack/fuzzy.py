@@ -129,6 +129,11 @@ class FuzzyCovariance:
         """Defaults with ``diff_range = (0, spacing sin(validity_angle))`` for a ring's side pairs."""
         return cls(diff_range=(0.0, float(spacing) * math.sin(float(validity_angle))), **kw)  # type: ignore[arg-type]
 
+    @property
+    def consequents(self) -> tuple[np.ndarray, np.ndarray]:
+        """Table 1's singletons ``(R1, R2)`` as arrays, each shape (4, 2) (rows ``|diff|`` sets, columns product sets)."""
+        return self._c1.copy(), self._c2.copy()
+
     def strengths(self, product: np.ndarray, diff: np.ndarray) -> np.ndarray:
         """Firing strengths of the eight rules, shape (N, 4, 2) (rows ``|diff|`` sets, columns product sets)."""
         md = triangular_memberships(np.abs(np.asarray(diff, dtype=float)), *self.diff_range, 4)
