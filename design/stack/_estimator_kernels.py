@@ -119,8 +119,8 @@ def pair_sines(r, idx, c):  # pragma: no cover - compiled
     n = r.shape[0]
     out = np.empty((n, 3))
     for i in range(n):
-        vl, sl, _ = _side(r[i], idx[0], idx[1], c[_SP_L], True, False, c)
-        vr, sr, _ = _side(r[i], idx[2], idx[3], c[_SP_R], False, False, c)
+        _, sl, _ = _side(r[i], idx[0], idx[1], c[_SP_L], True, False, c)
+        _, sr, _ = _side(r[i], idx[2], idx[3], c[_SP_R], False, False, c)
         out[i, 0] = min(max(0.0 + sl, -1.0), 1.0)
         out[i, 1] = min(max(0.0 + sr, -1.0), 1.0)
         out[i, 2] = min(max(((0.0 + sl) + sr) / 2.0, -1.0), 1.0)
