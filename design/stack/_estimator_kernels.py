@@ -91,23 +91,42 @@ BOOL_FIELDS = ("valid0", "valid1", "side_left", "side_right", "used0", "used1", 
 _V0, _V1, _SVL, _SVR, _U0, _U1, _J0, _J1, _L0, _L1, _SW, _WL = range(12)
 
 
-@njit(cache=True)
-def _ok(v, c):  # pragma: no cover - compiled
+# Rows of the scratch arrays passed between the stages (shape (len, N)): the previous estimate and P00, the body's
+# speed, the predicted covariance and heading, the sonar information's trace; wall modes, each side's own state;
+# the sonar states' covariance R; the wall ahead.
+(_S_XP0, _S_XP1, _S_PP00, _S_U, _S_PQ00, _S_PQ01, _S_PQ10, _S_PQ11, _S_PHIP, _S_TI, _S_LX, _S_LP, _S_RX,
+ _S_RP, _S_R00, _S_R01, _S_R10, _S_R11, _S_DF) = range(19)
+_B_CONS, _B_VA0, _B_VA1, _B_LV, _B_RV, _B_AHEAD = range(6)
+
+# Why stages: numba counts references to every array passed to a function (an atomic increment and decrement per
+# argument, ~13 ns here, inlined or not), so helpers that take arrays must not be called per robot. Each stage is one
+# loop over the robots that reads and writes the arrays; the per-robot arithmetic is in helpers of scalars and tuples.
+
+
+@njit(cache=True, inline="always")
+def _ok(v, rmin, rmax):  # pragma: no cover - compiled
     """A reading is valid: finite and strictly inside ``(range_min, range_max)``."""
-    return math.isfinite(v) and v > c[_RMIN] and v < c[_RMAX]
+    return math.isfinite(v) and v > rmin and v < rmax
 
 
-@njit(cache=True)
-def _side(ri, a, b, spacing, left, drop, c):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _side(ra, rb, spacing, left, drop, rmin, rmax, smax):  # pragma: no cover - compiled
     """One side pair (eqs. 16-17): ``(valid, sin term, mean range)``, as ``sonar_state``'s closed form."""
-    oka = (not drop) and _ok(ri[a], c)
-    okb = (not drop) and _ok(ri[b], c)
-    rsa = ri[a] if oka else c[_RMAX]
-    rsb = ri[b] if okb else c[_RMAX]
+    oka = (not drop) and _ok(ra, rmin, rmax)
+    okb = (not drop) and _ok(rb, rmin, rmax)
+    rsa = ra if oka else rmax
+    rsb = rb if okb else rmax
     delta = rsa - rsb
     s = (-delta if left else delta) / spacing
-    v = oka and okb and abs(s) <= c[_SMAX]
+    v = oka and okb and abs(s) <= smax
     return v, (s if v else 0.0), (rsa + rsb) / 2
+
+
+@njit(cache=True, inline="always")
+def _geometry(c):  # pragma: no cover - compiled
+    """The constants of eqs. (16)-(18) as a tuple (passed to the per-robot helpers by value)."""
+    return (c[_RMIN], c[_RMAX], c[_SMAX], c[_SP_L], c[_SP_R], c[_XS_L], c[_XS_R], c[_Y_L], c[_Y_R], c[_FAR_L],
+            c[_FAR_R], c[_DIFF_D], c[_DWALL], c[_GX_A], c[_GX_B])
 
 
 @njit(cache=True)
@@ -118,20 +137,25 @@ def pair_sines(r, idx, c):  # pragma: no cover - compiled
     """
     n = r.shape[0]
     out = np.empty((n, 3))
+    rmin, rmax, smax, sp_l, sp_r = c[_RMIN], c[_RMAX], c[_SMAX], c[_SP_L], c[_SP_R]
     for i in range(n):
-        _, sl, _ = _side(r[i], idx[0], idx[1], c[_SP_L], True, False, c)
-        _, sr, _ = _side(r[i], idx[2], idx[3], c[_SP_R], False, False, c)
+        _, sl, _ = _side(r[i, idx[0]], r[i, idx[1]], sp_l, True, False, rmin, rmax, smax)
+        _, sr, _ = _side(r[i, idx[2]], r[i, idx[3]], sp_r, False, False, rmin, rmax, smax)
         out[i, 0] = min(max(0.0 + sl, -1.0), 1.0)
         out[i, 1] = min(max(0.0 + sr, -1.0), 1.0)
         out[i, 2] = min(max(((0.0 + sl) + sr) / 2.0, -1.0), 1.0)
     return out
 
 
-@njit(cache=True)
-def _measure(ri, tab, idx, mode, drop_l, drop_r, c):  # pragma: no cover - compiled
-    """Eqs. (16)-(18) / (10) for one robot: ``(d_left, d_right, diff, phi, x_tilde, valid0, valid1, side_l, side_r)``."""
-    vl, sl, ml = _side(ri, idx[0], idx[1], c[_SP_L], True, drop_l, c)
-    vr, sr, mr = _side(ri, idx[2], idx[3], c[_SP_R], False, drop_r, c)
+@njit(cache=True, inline="always")
+def _measure(rd, tab, mode, drop_l, drop_r, g):  # pragma: no cover - compiled
+    """Eqs. (16)-(18) / (10) for one robot from its 4 pair readings ``rd`` and ``asin`` table ``tab``.
+
+    Returns ``(d_left, d_right, diff, phi, x_tilde, valid0, valid1, side_left, side_right)``.
+    """
+    rmin, rmax, smax, sp_l, sp_r, xs_l, xs_r, y_l, y_r, far_l, far_r, diff_d, d_wall = g[:13]
+    vl, sl, ml = _side(rd[0], rd[1], sp_l, True, drop_l, rmin, rmax, smax)
+    vr, sr, mr = _side(rd[2], rd[3], sp_r, False, drop_r, rmin, rmax, smax)
     use_l = vl and mode != _WALL_RIGHT
     use_r = vr and mode != _WALL_LEFT
     if use_l and use_r:
@@ -144,26 +168,184 @@ def _measure(ri, tab, idx, mode, drop_l, drop_r, c):  # pragma: no cover - compi
         sin_phi, phi = 0.0, 0.0
     phi_ok = use_l or use_r
     cos_phi = math.cos(phi)
-    dl = ml + c[_XS_L] * sin_phi + c[_Y_L] * cos_phi if vl else c[_FAR_L]
-    dr = mr + c[_XS_R] * sin_phi + c[_Y_R] * cos_phi if vr else c[_FAR_R]
+    dl = ml + xs_l * sin_phi + y_l * cos_phi if vl else far_l
+    dr = mr + xs_r * sin_phi + y_r * cos_phi if vr else far_r
     if mode == _CORRIDOR:
         x_ok = vl and vr
         x = (dr - dl) / 2 if x_ok else 0.0
-        diff_d = c[_DIFF_D]
     elif mode == _WALL_LEFT:
         x_ok = vl
-        x = c[_DWALL] - dl if x_ok else 0.0
-        diff_d = c[_SP_L]
+        x = d_wall - dl if x_ok else 0.0
+        diff_d = sp_l
     else:
         x_ok = vr
-        x = -(c[_DWALL] - dr) if x_ok else 0.0
-        diff_d = c[_SP_R]
+        x = -(d_wall - dr) if x_ok else 0.0
+        diff_d = sp_r
     return dl, dr, sin_phi * diff_d, (phi if phi_ok else 0.0), x, x_ok and phi_ok, phi_ok, vl, vr
 
 
+@njit(cache=True, inline="always")
+def _foreign(s, x_prev0, p_prev00, width, wtol):  # pragma: no cover - compiled
+    """Corridor, a locked robot: whether its left / right pair sees something the corridor cannot have there."""
+    dl, dr, vl, vr = s[0], s[1], s[7], s[8]
+    tol = wtol + 3.0 * math.sqrt(max(p_prev00, 0.0))
+    half = width / 2
+    dev_l = dl - (half - x_prev0)
+    dev_r = dr - (half + x_prev0)
+    if vl and vr:
+        wide = abs(dl + dr - width) > wtol
+        left_worse = abs(dev_l) >= abs(dev_r)
+        return wide and left_worse and abs(dev_l) > tol, wide and (not left_worse) and abs(dev_r) > tol
+    return vl and dev_l < -tol, vr and dev_r < -tol
+
+
 @njit(cache=True)
-def _covariance(phi, svl, svr, mode, sig, c):  # pragma: no cover - compiled
-    """``(C00, C01, C11)``: ``sonar_covariance``'s closed form for one robot; ``sig`` the 4 pair readings' variances."""
+def _stage_measure(r, tab, idx, y, Y, width, follow, locked, ic, c, S, B, fo, bo):  # pragma: no cover - compiled
+    """Stage 1: the previous estimate, the sonar states (``Estimator._measure``, ``_drop_foreign_sides``)."""
+    g = _geometry(c)
+    mode, wtol = ic[_MODE], c[_WTOL]
+    for i in range(r.shape[0]):
+        x0, x1, p00, _, _, _ = state_one(y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1])
+        S[_S_XP0, i], S[_S_XP1, i], S[_S_PP00, i] = x0, x1, p00
+        rd = (r[i, idx[0]], r[i, idx[1]], r[i, idx[2]], r[i, idx[3]])
+        tb = (tab[i, 0], tab[i, 1], tab[i, 2])
+        if mode == _CORRIDOR:
+            s = _measure(rd, tb, _CORRIDOR, False, False, g)
+            if locked[i]:
+                drop_l, drop_r = _foreign(s, x0, p00, width[i], wtol)
+                if drop_l or drop_r:
+                    s = _measure(rd, tb, _CORRIDOR, drop_l, drop_r, g)
+        else:
+            s_l = _measure(rd, tb, _WALL_LEFT, False, False, g)
+            s_r = _measure(rd, tb, _WALL_RIGHT, False, False, g)
+            S[_S_LX, i], S[_S_LP, i], B[_B_LV, i] = s_l[4], s_l[3], s_l[5]
+            S[_S_RX, i], S[_S_RP, i], B[_B_RV, i] = s_r[4], s_r[3], s_r[5]
+            s = s_l if follow[i] > 0 else s_r
+        fo[_DL, i], fo[_DR, i], fo[_DIFF, i], fo[_PHI, i], fo[_XT, i] = s[0], s[1], s[2], s[3], s[4]
+        bo[_V0, i], bo[_V1, i], bo[_SVL, i], bo[_SVR, i] = s[5], s[6], s[7], s[8]
+
+
+@njit(cache=True)
+def _stage_ages(fresh, dt, age, interval, reuse):  # pragma: no cover - compiled
+    """Each held reading's age (s) and reuse count (periods between its last two refreshes)."""
+    for i in range(age.shape[0]):
+        for j in range(age.shape[1]):
+            a = age[i, j]
+            if fresh[i, j]:
+                itv = np.rint((a + dt) / dt) if math.isfinite(a) else reuse
+                interval[i, j] = max(itv, 1.0)
+                age[i, j] = 0.0
+            else:
+                age[i, j] = a + dt
+
+
+@njit(cache=True, inline="always")
+def _track_width(dl, dr, svl, svr, width, wide, locked, wtol, lim):  # pragma: no cover - compiled
+    """Corridor: track ``d_left + d_right`` (``Estimator._track_width``): ``(consistent, width, wide)``."""
+    both = svl and svr
+    w = dl + dr
+    ok = both and abs(w - width) <= wtol
+    if both and (not ok) and locked:
+        wide = wide + 1
+    elif ok:
+        wide = 0
+    renew = lim > 0 and wide >= lim
+    if both and (ok or (not locked) or renew):
+        width = 0.8 * width + 0.2 * w if (locked and not renew) else w
+    if renew:
+        wide = 0
+    return ok or renew or not locked, width, wide
+
+
+@njit(cache=True, inline="always")
+def _fuzzy_product(dl, dr, vl, vr, follow, mode, lo, hi, two_d_wall):  # pragma: no cover - compiled
+    """Table 1's first input (m^2) from the valid sides (``Estimator._fuzzy_product``)."""
+    if mode == _CORRIDOR:
+        if vl and vr:
+            return dl * dr
+        if vl or vr:
+            one = dl if vl else dr
+            return one * one
+        return hi
+    seen, d_side = (vl, dl) if follow > 0 else (vr, dr)
+    if not seen:
+        return hi
+    t = d_side / two_d_wall
+    return lo * (t * t)
+
+
+@njit(cache=True)
+def _stage_predict(wheels, dt, y, Y, width, wide, locked, follow, ic, c, c1, c2, S, B, fo, bo, yp,
+                   Yp):  # pragma: no cover - compiled
+    """Stage 2: the tracked width, Table 1's factors, the odometric prediction (eqs. 19-20, 24) in information form."""
+    mode, kind, lim, exact, use_min = ic[_MODE], ic[_KIND], ic[_GATE_RESET_X], ic[_EXACT] == 1, ic[_TNORM_MIN] == 1
+    wtol, b = c[_WTOL], c[_TRACK]
+    for i in range(wheels.shape[0]):
+        dl, dr, svl, svr = fo[_DL, i], fo[_DR, i], bo[_SVL, i], bo[_SVR, i]
+        consistent = True
+        if mode == _CORRIDOR:
+            consistent, width[i], wide[i] = _track_width(dl, dr, svl, svr, width[i], wide[i], locked[i], wtol, lim)
+        B[_B_CONS, i] = consistent
+        r1, r2 = 1.0, 1.0
+        if kind == _FUZZY:
+            p = _fuzzy_product(dl, dr, svl, svr, follow[i], mode, c[_P_LO], c[_P_HI], c[_TWO_DWALL])
+            r1, r2 = fuzzy_one(p, fo[_DIFF, i], c[_P_LO], c[_P_HI], c[_D_LO], c[_D_HI], c1, c2, use_min)
+        fo[_R1, i], fo[_R2, i] = r1, r2
+        v_l, v_r = wheels[i, 0], wheels[i, 1]
+        u = (v_l + v_r) / 2
+        w = (v_r - v_l) / b
+        x0, x1 = S[_S_XP0, i], S[_S_XP1, i]
+        xo0, xo1 = odometry_one(x0, x1, u, w, dt, exact)
+        f01 = jacobian01_one(x1, u, w, dt, exact)
+        q00, q01, q11 = noise_one(x1, v_l, v_r, dt, b, c[_WHEEL_NOISE], c[_Q_TICK], c[_RADIUS_ERR], c[_TRACK_ERR],
+                                  c[_FLOOR_X], c[_FLOOR_PHI])
+        yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1] = predict_one(
+            y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1], 1.0, f01, 0.0, 1.0, q00 * r2, q01 * r2,
+            q01 * r2, q11 * r2, xo0, xo1, True)
+        _, xs1, p00, p01, p10, p11 = state_one(yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1])
+        fo[_XO0, i], fo[_XO1, i], S[_S_U, i], S[_S_PHIP, i] = xo0, xo1, u, xs1
+        S[_S_PQ00, i], S[_S_PQ01, i], S[_S_PQ10, i], S[_S_PQ11, i] = p00, p01, p10, p11
+
+
+@njit(cache=True)
+def _stage_valid(fresh, idx, follow, await_, turn, ic, c, B, bo, S):  # pragma: no cover - compiled
+    """Stage 3: the components the sonar may update (``Estimator._valid``); the re-acquisition after a switch."""
+    mode, corner, reacq = ic[_MODE], ic[_CORNER_SWITCH] == 1, c[_REACQ]
+    for i in range(fresh.shape[0]):
+        any_fresh = fresh[i, idx[0]] or fresh[i, idx[1]] or fresh[i, idx[2]] or fresh[i, idx[3]]
+        turned = abs(S[_S_PHIP, i]) >= reacq
+        if corner and mode != _CORRIDOR:
+            seen = bo[_SVL, i] if follow[i] > 0 else bo[_SVR, i]
+            await_[i] = await_[i] and (seen or turned)
+            if (not await_[i]) and seen:
+                turn[i] = 0.0
+        elif corner:
+            await_[i] = await_[i] and turned
+            if not await_[i]:
+                turn[i] = 0.0
+        ok = any_fresh and not await_[i]
+        B[_B_VA0, i] = bo[_V0, i] and ok and B[_B_CONS, i]
+        B[_B_VA1, i] = bo[_V1, i] and ok
+
+
+@njit(cache=True, inline="always")
+def _variance(rv, age, interval, u, motion, noise_rel, floor):  # pragma: no cover - compiled
+    """A held reading's variance (m^2) and its ``sqrt(.)**2`` as ``sonar_covariance`` squares its sigma."""
+    age = age if math.isfinite(age) else 0.0
+    rv = rv if math.isfinite(rv) else 0.0
+    a = max(noise_rel * rv, floor)
+    ua = u * age
+    sig2 = a * a * interval + ua * ua * motion
+    sd = math.sqrt(sig2)
+    v = sd * sd
+    return sig2, (0.0 if (math.isnan(v) or v == math.inf) else v)
+
+
+@njit(cache=True, inline="always")
+def _covariance(phi, svl, svr, mode, sq, g):  # pragma: no cover - compiled
+    """``(C00, C01, C11)``: ``sonar_covariance``'s closed form for one robot; ``sq`` the 4 pair readings' variances."""
+    sp = (g[3], g[4])
+    xs_l, xs_r, y_l, y_r, gx_a, gx_b = g[5], g[6], g[7], g[8], g[13], g[14]
     count = 0.0
     if mode != _WALL_RIGHT:
         count = count + (1.0 if svl else 0.0)
@@ -173,452 +355,286 @@ def _covariance(phi, svl, svr, mode, sig, c):  # pragma: no cover - compiled
     sin_phi = math.sin(phi)
     cos_phi = max(math.cos(phi), 1e-6)
     tan_phi = sin_phi / cos_phi
-    c00 = 0.0
-    c01 = 0.0
-    c11 = 0.0
+    c00, c01, c11 = 0.0, 0.0, 0.0
     for side in range(2):
         sv = 1.0 if (svl if side == 0 else svr) else 0.0
         used = mode != (_WALL_RIGHT if side == 0 else _WALL_LEFT)
-        w = (sv * inv_count) / (c[_SP_L] if side == 0 else c[_SP_R]) if used else 0.0
+        w = (sv * inv_count) / sp[side] if used else 0.0
         sgn = -1.0 if side == 0 else 1.0
         for k in range(2):
             dsk = sgn * w if k == 0 else -sgn * w
             dphi = dsk / cos_phi
             if mode == _CORRIDOR:
-                gx = c[_GX_A] - c[_GX_B] * tan_phi
+                gx = gx_a - gx_b * tan_phi
                 dx = 0.5 * ((0.5 if side == 1 else -0.5) * sv + gx * dsk)
             elif mode == _WALL_LEFT:
-                dD = (0.5 * sv if side == 0 else 0.0) + (c[_XS_L] - c[_Y_L] * tan_phi) * dsk
-                dx = -dD
+                dx = -((0.5 * sv if side == 0 else 0.0) + (xs_l - y_l * tan_phi) * dsk)
             else:
-                dD = (0.5 * sv if side == 1 else 0.0) + (c[_XS_R] - c[_Y_R] * tan_phi) * dsk
-                dx = dD
-            s2 = sig[2 * side + k]
+                dx = (0.5 * sv if side == 1 else 0.0) + (xs_r - y_r * tan_phi) * dsk
+            s2 = sq[2 * side + k]
             c00 = c00 + dx * dx * s2
             c01 = c01 + dx * dphi * s2
             c11 = c11 + dphi * dphi * s2
     return c00, c01, c11
 
 
-@njit(cache=True)
-def _front_wall(ri, front_idx, front_x, front_cos, c):  # pragma: no cover - compiled
-    """A surface square to the path ahead: ``(ahead, d_front)`` (m, from the robot's centre)."""
-    all_ok = True
-    lo = math.inf
-    hi = -math.inf
-    for k in range(front_idx.shape[0]):
-        v = ri[front_idx[k]]
-        ok = _ok(v, c)
-        ex = front_x[k] + (v if ok else 0.0) * front_cos[k]
-        if ok:
-            lo = min(lo, ex)
-            hi = max(hi, ex)
-        else:
-            all_ok = False
-    return all_ok and (hi - lo < c[_FRONT_SPREAD]), lo
+@njit(cache=True, inline="always")
+def _gate(nu0, nu1, s0, s1, v0, v1, consistent, locked, n0, n1, thr, gr, grx):  # pragma: no cover - compiled
+    """Per-component chi-square(1) gate with its counters ``n0, n1`` (``Estimator._gate``).
 
-
-@njit(cache=True)
-def _switch_to(i, yo, Yo, x0, x1, x_std, rejects, locked, c):  # pragma: no cover - compiled
-    """Restart robot ``i``'s filter at ``(x0, x1)``: ``x_tilde`` std ``x_std``, the heading's variance widened."""
-    _, _, _, _, _, p11 = state_one(yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1])
-    a = x_std * x_std
-    d = p11 + c[_HEADING_VAR]
-    det = a * d - 0.0 * 0.0
-    q00, q01, q10, q11 = d / det, -0.0 / det, -0.0 / det, a / det
-    yo[i, 0] = q00 * x0 + q01 * x1
-    yo[i, 1] = q10 * x0 + q11 * x1
-    Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = q00, q01, q10, q11
-    locked[i] = False
-    rejects[i, 0] = 0
-    rejects[i, 1] = 0
-
-
-@njit(cache=True)
-def _ages(i, fresh, dt, age, interval, c):  # pragma: no cover - compiled
-    """Each held reading's age (s) and reuse count (periods between its last two refreshes)."""
-    for j in range(age.shape[1]):
-        a = age[i, j]
-        if fresh[i, j]:
-            itv = np.rint((a + dt) / dt) if math.isfinite(a) else c[_REUSE]
-            interval[i, j] = max(itv, 1.0)
-            age[i, j] = 0.0
-        else:
-            age[i, j] = a + dt
-
-
-@njit(cache=True)
-def _foreign(st, x_prev0, p_prev00, width, c):  # pragma: no cover - compiled
-    """Corridor, a locked robot: whether its left / right pair sees something the corridor cannot have there."""
-    dl, dr, vl, vr = st[0], st[1], st[7], st[8]
-    tol = c[_WTOL] + 3.0 * math.sqrt(max(p_prev00, 0.0))
-    half = width / 2
-    dev_l = dl - (half - x_prev0)
-    dev_r = dr - (half + x_prev0)
-    if vl and vr:
-        wide = abs(dl + dr - width) > c[_WTOL]
-        left_worse = abs(dev_l) >= abs(dev_r)
-        return wide and left_worse and abs(dev_l) > tol, wide and (not left_worse) and abs(dev_r) > tol
-    return vl and dev_l < -tol, vr and dev_r < -tol
-
-
-@njit(cache=True)
-def _track_width(i, st, width, wide, locked, ic, c):  # pragma: no cover - compiled
-    """Corridor: track ``d_left + d_right``; returns whether ``x_tilde`` may be measured (``Estimator._track_width``)."""
-    both = st[7] and st[8]
-    w = st[0] + st[1]
-    ok = both and abs(w - width[i]) <= c[_WTOL]
-    if both and (not ok) and locked[i]:
-        wide[i] = wide[i] + 1
-    elif ok:
-        wide[i] = 0
-    lim = ic[_GATE_RESET_X]
-    renew = lim > 0 and wide[i] >= lim
-    if both and (ok or (not locked[i]) or renew):
-        width[i] = 0.8 * width[i] + 0.2 * w if (locked[i] and not renew) else w
-    if renew:
-        wide[i] = 0
-    return ok or renew or not locked[i]
-
-
-@njit(cache=True)
-def _fuzzy_product(st, follow, ic, c):  # pragma: no cover - compiled
-    """Table 1's first input (m^2) from the valid sides (``Estimator._fuzzy_product``)."""
-    dl, dr, vl, vr = st[0], st[1], st[7], st[8]
-    if ic[_MODE] == _CORRIDOR:
-        if vl and vr:
-            return dl * dr
-        if vl or vr:
-            one = dl if vl else dr
-            return one * one
-        return c[_P_HI]
-    if follow > 0:
-        seen, d_side = vl, dl
-    else:
-        seen, d_side = vr, dr
-    if not seen:
-        return c[_P_HI]
-    t = d_side / c[_TWO_DWALL]
-    return c[_P_LO] * (t * t)
-
-
-@njit(cache=True)
-def _predict(i, x_prev, wheels, dt, r2, y, Y, yp, Yp, ic, c):  # pragma: no cover - compiled
-    """Eqs. (19)-(20), (24) for robot ``i`` from its last estimate ``x_prev``; writes ``yp``, ``Yp``.
-
-    Returns ``(x_odo0, x_odo1, u, P_pred00, P_pred01, P_pred10, P_pred11, phi_pred)`` (``phi_pred`` the heading of
-    ``Y_pred^-1 y_pred``, what ``filter.x`` reads after the prediction).
+    Returns ``(rejected0, rejected1, relocalise0, relocalise1, n0, n1)``.
     """
-    v_l, v_r = wheels[i, 0], wheels[i, 1]
-    u = (v_l + v_r) / 2
-    w = (v_r - v_l) / c[_TRACK]
-    exact = ic[_EXACT] == 1
-    xo0, xo1 = odometry_one(x_prev[0], x_prev[1], u, w, dt, exact)
-    f01 = jacobian01_one(x_prev[1], u, w, dt, exact)
-    q00, q01, q11 = noise_one(x_prev[1], v_l, v_r, dt, c[_TRACK], c[_WHEEL_NOISE], c[_Q_TICK], c[_RADIUS_ERR],
-                              c[_TRACK_ERR], c[_FLOOR_X], c[_FLOOR_PHI])
-    yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1] = predict_one(
-        y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1], 1.0, f01, 0.0, 1.0, q00 * r2, q01 * r2,
-        q01 * r2, q11 * r2, xo0, xo1, True)
-    _, xs1, p00, p01, p10, p11 = state_one(yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1])
-    return xo0, xo1, u, p00, p01, p10, p11, xs1
-
-
-@njit(cache=True)
-def _valid(i, st, fresh, idx, phi_pred, consistent, follow, await_, turn, ic, c):  # pragma: no cover - compiled
-    """Components the sonar may update (``Estimator._valid``); updates the re-acquisition flags. ``(v0, v1)``."""
-    any_fresh = fresh[i, idx[0]] or fresh[i, idx[1]] or fresh[i, idx[2]] or fresh[i, idx[3]]
-    if ic[_CORNER_SWITCH] == 1:
-        if ic[_MODE] != _CORRIDOR:
-            seen = st[7] if follow[i] > 0 else st[8]
-            await_[i] = await_[i] and (seen or abs(phi_pred) >= c[_REACQ])
-            if (not await_[i]) and seen:
-                turn[i] = 0.0
-        else:
-            await_[i] = await_[i] and abs(phi_pred) >= c[_REACQ]
-            if not await_[i]:
-                turn[i] = 0.0
-    ok = any_fresh and not await_[i]
-    return st[5] and ok and consistent, st[6] and ok
-
-
-@njit(cache=True)
-def _reading_variances(ri, agei, intervali, idx, u, phi_odo, p_pred11, c):  # pragma: no cover - compiled
-    """The four pair readings' variances (m^2), and their ``sqrt(.)**2`` as ``sonar_covariance`` squares its sigma."""
-    sig2 = np.empty(4)
-    sq = np.empty(4)
-    s = math.sin(phi_odo)
-    motion = s * s + p_pred11
-    for k in range(4):
-        j = idx[k]
-        age = agei[j] if math.isfinite(agei[j]) else 0.0
-        rv = ri[j] if math.isfinite(ri[j]) else 0.0
-        a = max(c[_NOISE_REL] * rv, c[_SONAR_FLOOR])
-        ua = u * age
-        sig2[k] = a * a * intervali[j] + ua * ua * motion
-        sd = math.sqrt(sig2[k])
-        v = sd * sd
-        sq[k] = 0.0 if (math.isnan(v) or v == math.inf) else v
-    return sig2, sq
-
-
-@njit(cache=True)
-def _gate(i, nu0, nu1, R00, R11, pp, v0, v1, consistent, rejects, locked, ic, c):  # pragma: no cover - compiled
-    """Per-component chi-square(1) gate with its counters (``Estimator._gate``): ``(rej0, rej1, reloc0, reloc1)``."""
-    thr = c[_THRESHOLD]
-    rej0 = v0 and (nu0 * nu0 / (pp[0] + R00) > thr) and locked[i]
-    rej1 = v1 and (nu1 * nu1 / (pp[3] + R11) > thr) and locked[i]
+    rej0 = v0 and (nu0 * nu0 / s0 > thr) and locked
+    rej1 = v1 and (nu1 * nu1 / s1 > thr) and locked
     if rej0 and consistent:
-        rejects[i, 0] += 1
+        n0 = n0 + 1
     elif v0 and not rej0:
-        rejects[i, 0] = 0
+        n0 = 0
     if rej1:
-        rejects[i, 1] += 1
+        n1 = n1 + 1
     elif v1 and not rej1:
-        rejects[i, 1] = 0
-    gr, grx = ic[_GATE_RESET], ic[_GATE_RESET_X]
-    reloc1 = rej1 and gr > 0 and rejects[i, 1] >= gr
-    reloc0 = (rej0 and grx > 0 and rejects[i, 0] >= grx) or (reloc1 and rej0)
-    return rej0, rej1, reloc0, reloc1
+        n1 = 0
+    reloc1 = rej1 and gr > 0 and n1 >= gr
+    reloc0 = (rej0 and grx > 0 and n0 >= grx) or (reloc1 and rej0)
+    return rej0, rej1, reloc0, reloc1, n0, n1
 
 
-@njit(cache=True)
-def _relocalise(i, nu0, nu1, reloc0, reloc1, pp, xo0, xo1, yp, Yp, rejects):  # pragma: no cover - compiled
-    """Accept a persistently rejected component with the prior widened by its innovation (``Estimator._gate``)."""
+@njit(cache=True, inline="always")
+def _widened(pp, nu0, nu1, reloc0, reloc1, xo0, xo1):  # pragma: no cover - compiled
+    """The prediction with the relocalised components' variances widened by their innovations: ``(y, Y)`` as 6."""
     a = pp[0] + (nu0 * nu0 if reloc0 else 0.0)
     b = pp[1] + 0.0
     cc = pp[2] + 0.0
     d = pp[3] + (nu1 * nu1 if reloc1 else 0.0)
     det = a * d - b * cc
     q00, q01, q10, q11 = d / det, -b / det, -cc / det, a / det
-    Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1] = q00, q01, q10, q11
-    yp[i, 0] = q00 * xo0 + q01 * xo1
-    yp[i, 1] = q10 * xo0 + q11 * xo1
-    if reloc0:
-        rejects[i, 0] = 0
-    if reloc1:
-        rejects[i, 1] = 0
+    return q00 * xo0 + q01 * xo1, q10 * xo0 + q11 * xo1, q00, q01, q10, q11
+
+
 
 
 @njit(cache=True)
-def _one_sided(i, st, v0, v1, sig2, r1, width, locked, c):  # pragma: no cover - compiled
-    """Corridor: ``x_tilde`` from one wall and the tracked width (``Estimator._one_sided_x``): ``(one, x, var)``."""
-    vl, vr = st[7], st[8]
-    one = (vl != vr) and locked[i] and v1 and not v0
-    if not one:
-        return False, 0.0, 0.0
-    half = width[i] / 2
-    x1 = half - st[0] if vl else st[1] - half
-    var = ((sig2[0] * r1 + sig2[1] * r1) / 4.0 if vl else (sig2[2] * r1 + sig2[3] * r1) / 4.0) + c[_ONE_VAR]
-    return True, x1, var
+def _stage_noise(r, idx, age, interval, width, follow, locked, ic, c, S, B, fo, bo):  # pragma: no cover - compiled
+    """Stage 4: the readings' variances, the sonar states' covariance scaled by R1, the one-sided ``x_tilde``."""
+    g = _geometry(c)
+    mode, noise_rel, floor = ic[_MODE], c[_NOISE_REL], c[_SONAR_FLOOR]
+    one_sided = mode == _CORRIDOR and ic[_ONE_SIDED] == 1
+    for i in range(r.shape[0]):
+        s = math.sin(fo[_XO1, i])
+        motion = s * s + S[_S_PQ11, i]
+        u = S[_S_U, i]
+        j0, j1, j2, j3 = idx[0], idx[1], idx[2], idx[3]
+        v0, q0 = _variance(r[i, j0], age[i, j0], interval[i, j0], u, motion, noise_rel, floor)
+        v1, q1 = _variance(r[i, j1], age[i, j1], interval[i, j1], u, motion, noise_rel, floor)
+        v2, q2 = _variance(r[i, j2], age[i, j2], interval[i, j2], u, motion, noise_rel, floor)
+        v3, q3 = _variance(r[i, j3], age[i, j3], interval[i, j3], u, motion, noise_rel, floor)
+        cov_mode = mode if mode == _CORRIDOR else (_WALL_LEFT if follow[i] > 0 else _WALL_RIGHT)
+        svl, svr = bo[_SVL, i], bo[_SVR, i]
+        c00, c01, c11 = _covariance(fo[_PHI, i], svl, svr, cov_mode, (q0, q1, q2, q3), g)
+        r1 = fo[_R1, i]
+        R00, R01, R11 = c00 * r1 + 1e-12, c01 * r1, c11 * r1 + 1e-12
+        R10 = R01
+        if one_sided and (svl != svr) and locked[i] and B[_B_VA1, i] and not B[_B_VA0, i]:  # Estimator._one_sided_x
+            half = width[i] / 2
+            fo[_XT, i] = half - fo[_DL, i] if svl else fo[_DR, i] - half
+            var = (v0 * r1 + v1 * r1) / 4.0 if svl else (v2 * r1 + v3 * r1) / 4.0
+            R00, R01, R10 = var + c[_ONE_VAR], 0.0, 0.0
+            bo[_V0, i], B[_B_VA0, i] = True, True
+        S[_S_R00, i], S[_S_R01, i], S[_S_R10, i], S[_S_R11, i] = R00, R01, R10, R11
 
 
 @njit(cache=True)
-def _sonar_update(i, st, v0, v1, consistent, r, idx, age, interval, xo, pp, r1, width, follow, rejects,
-                  locked, held, held_P, yp, Yp, fo, bo, ic, c):  # pragma: no cover - compiled
-    """Covariance, one-sided ``x_tilde``, gate and the sonar's information (eq. 26) for robot ``i``.
+def _stage_fuse(rejects, locked, held, held_P, yp, Yp, yo, Yo, ic, c, S, B, fo, bo):  # pragma: no cover - compiled
+    """Stage 5: the gate and its relocalisation, the sonar's information (eq. 26), the fusion (eqs. 27-28)."""
+    kind = ic[_KIND]
+    gated = ic[_GATE] == 1 and kind in (_FUZZY, _FIXED)
+    fused = kind in (_FUZZY, _FIXED)
+    for i in range(yp.shape[0]):
+        R00, R01, R10, R11 = S[_S_R00, i], S[_S_R01, i], S[_S_R10, i], S[_S_R11, i]
+        v0, v1 = B[_B_VA0, i], B[_B_VA1, i]
+        z0, z1 = fo[_XT, i], fo[_PHI, i]
+        rej0, rej1, reloc0, reloc1 = False, False, False, False
+        if gated:
+            pp = (S[_S_PQ00, i], S[_S_PQ01, i], S[_S_PQ10, i], S[_S_PQ11, i])
+            nu0 = z0 - fo[_XO0, i] if v0 else 0.0
+            nu1 = z1 - fo[_XO1, i] if v1 else 0.0
+            rej0, rej1, reloc0, reloc1, rejects[i, 0], rejects[i, 1] = _gate(
+                nu0, nu1, pp[0] + R00, pp[3] + R11, v0, v1, B[_B_CONS, i], locked[i], rejects[i, 0], rejects[i, 1],
+                c[_THRESHOLD], ic[_GATE_RESET], ic[_GATE_RESET_X])
+            if reloc0 or reloc1:
+                yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1] = _widened(
+                    pp, nu0, nu1, reloc0, reloc1, fo[_XO0, i], fo[_XO1, i])
+                if reloc0:
+                    rejects[i, 0] = 0
+                    rej0 = False
+                if reloc1:
+                    rejects[i, 1] = 0
+                    rej1 = False
+        u0, u1 = v0 and not rej0, v1 and not rej1
+        locked[i] = locked[i] or (u0 and u1)
+        bo[_U0, i], bo[_U1, i], bo[_J0, i], bo[_J1, i], bo[_L0, i], bo[_L1, i] = u0, u1, rej0, rej1, reloc0, reloc1
+        if kind == _SONAR:  # hold the last valid measurement per component, and its covariance entries
+            if v0:
+                held[i, 0], held_P[i, 0, 0] = z0, R00
+            if v1:
+                held[i, 1], held_P[i, 1, 1] = z1, R11
+            if v0 and v1:
+                held_P[i, 0, 1], held_P[i, 1, 0] = R01, R10
+        i0, i1, I00, I01, I10, I11 = observation_one(z0, z1, R00, R01, R10, R11, u0, u1)
+        S[_S_TI, i] = I00 + I11
+        if fused:
+            i0, i1 = yp[i, 0] + i0, yp[i, 1] + i1
+            I00, I01, I10, I11 = Yp[i, 0, 0] + I00, Yp[i, 0, 1] + I01, Yp[i, 1, 0] + I10, Yp[i, 1, 1] + I11
+        else:
+            i0, i1, I00, I01, I10, I11 = yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1]
+        yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = i0, i1, I00, I01, I10, I11
 
-    Writes the sonar state and masks into ``fo`` / ``bo``; returns ``(i0, i1, I00, I01, I10, I11)``.
+
+@njit(cache=True, inline="always")
+def _restart(y0, y1, a, b, cc, d, x0, x1, x_std, heading_var):  # pragma: no cover - compiled
+    """The filter restarted at ``(x0, x1)`` (``Estimator._apply_switch``): ``x_tilde`` std ``x_std``, the heading's
+    variance widened by ``heading_var``; ``(y, Y)`` as 6 from the current ``(y, Y)``."""
+    p11 = state_one(y0, y1, a, b, cc, d)[5]
+    a = x_std * x_std
+    d = p11 + heading_var
+    det = a * d - 0.0 * 0.0
+    q00, q01, q10, q11 = d / det, -0.0 / det, -0.0 / det, a / det
+    return q00 * x0 + q01 * x1, q10 * x0 + q11 * x1, q00, q01, q10, q11
+
+
+@njit(cache=True, inline="always")
+def _corner(xf1, ahead, d_front, follow, lost, locked, end_seen, seen, two_geoms, c):  # pragma: no cover - compiled
+    """Wall modes (``Estimator._switch_corner``): ``(switched, concave, convex, turn, x_new0, x_new1, x_std)``.
+
+    ``follow`` is the followed side before a convex corner flips it; ``turn`` the direction of the turn that
+    follows. ``c`` is a tuple ``(d_wall, corner_reach, corner_fallback, wall_lost, fire_period, corner_x_std,
+    initial_x_std)``.
     """
-    xo0, xo1, u = xo[0], xo[1], xo[2]
-    sig2, sq = _reading_variances(r[i], age[i], interval[i], idx, u, xo1, pp[3], c)
-    mode = ic[_MODE]
-    if mode != _CORRIDOR:
-        mode = _WALL_LEFT if follow[i] > 0 else _WALL_RIGHT
-    c00, c01, c11 = _covariance(st[3], st[7], st[8], mode, sq, c)
-    R00, R01, R10, R11 = c00 * r1 + 1e-12, c01 * r1, c01 * r1, c11 * r1 + 1e-12
-    x_tilde, sv0 = st[4], st[5]
-    if ic[_MODE] == _CORRIDOR and ic[_ONE_SIDED] == 1:
-        one, x1, var = _one_sided(i, st, v0, v1, sig2, r1, width, locked, c)
-        if one:
-            x_tilde, sv0, v0 = x1, True, True
-            R00, R01, R10 = var, 0.0, 0.0
-    fo[_XT, i], bo[_V0, i] = x_tilde, sv0
-    phi = st[3]
-    rej0 = rej1 = reloc0 = reloc1 = False
-    if ic[_GATE] == 1 and (ic[_KIND] == _FUZZY or ic[_KIND] == _FIXED):
-        nu0 = x_tilde - xo0 if v0 else 0.0
-        nu1 = phi - xo1 if v1 else 0.0
-        rej0, rej1, reloc0, reloc1 = _gate(i, nu0, nu1, R00, R11, pp, v0, v1, consistent, rejects, locked, ic, c)
-        if reloc0 or reloc1:
-            _relocalise(i, nu0, nu1, reloc0, reloc1, pp, xo0, xo1, yp, Yp, rejects)
-            rej0 = rej0 and not reloc0
-            rej1 = rej1 and not reloc1
-    u0, u1 = v0 and not rej0, v1 and not rej1
-    if u0 and u1:
-        locked[i] = True
-    bo[_U0, i], bo[_U1, i], bo[_J0, i], bo[_J1, i], bo[_L0, i], bo[_L1, i] = u0, u1, rej0, rej1, reloc0, reloc1
-    if ic[_KIND] == _SONAR:  # hold the last valid measurement per component
-        if v0:
-            held[i, 0] = x_tilde
-        if v1:
-            held[i, 1] = phi
-        Rm = ((R00, R01), (R10, R11))
-        vv = (v0, v1)
-        for a in range(2):
-            for b in range(2):
-                if vv[a] and vv[b]:
-                    held_P[i, a, b] = Rm[a][b]
-    return observation_one(x_tilde, phi, R00, R01, R10, R11, u0, u1)
-
-
-@njit(cache=True)
-def _wall_bookkeeping(i, r, idx, dt, followed, follow, turn, lost, end_seen, c):  # pragma: no cover - compiled
-    """Wall modes: time since the followed wall was last seen; whether it was seen to end (front pair first)."""
-    lost[i] = 0.0 if (followed or turn[i] != 0) else lost[i] + dt
-    f0, f1 = (idx[0], idx[1]) if follow[i] == 1.0 else (idx[2], idx[3])
-    a, b = r[i, f0], r[i, f1]
-    near_a = math.isfinite(a) and a > c[_RMIN] and a < c[_NEAR_MAX]
-    near_b = math.isfinite(b) and b > c[_RMIN] and b < c[_NEAR_MAX]
-    end = (not near_a) and near_b
-    end_seen[i] = False if followed else (end_seen[i] or end)
-
-
-@njit(cache=True)
-def _switch_corner(i, ri, st, yo, Yo, follow, turn, lost, end_seen, await_, rejects, locked, front, ic,
-                   c):  # pragma: no cover - compiled
-    """Wall modes: a wall ahead becomes the followed wall (concave corner), or round a wall's end (convex)."""
-    xf1 = state_one(yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1])[1]
-    tr = -follow[i]
-    ahead, d_front = _front_wall(ri, front[0], front[1], front[2], c)
-    was_lost = lost[i] >= c[_WALL_LOST]
-    near = ahead and d_front <= c[_CORNER_REACH] and abs(xf1) < math.pi / 4
-    concave = near and locked[i] and lost[i] == 0.0
-    seen = st[7] if follow[i] > 0 else st[8]
-    late = (tr * xf1 > c[_CORNER_FALLBACK]) and (not seen) and not was_lost
-    convex = near and lost[i] > c[_FIRE_PERIOD] and ic[_N_GEOMS] == 2 and (not concave) and end_seen[i]
+    d_wall, reach, fallback, wall_lost, fire_period, corner_x_std, initial_x_std = c
+    tr = -follow
+    near = ahead and d_front <= reach and abs(xf1) < math.pi / 4
+    concave = near and locked and lost == 0.0
+    late = (tr * xf1 > fallback) and (not seen) and not (lost >= wall_lost)
+    convex = near and lost > fire_period and two_geoms and (not concave) and end_seen
     if convex:
-        tr = follow[i]
-        follow[i] = -follow[i]
-        lost[i] = 0.0
-        turn[i] = tr
+        tr = follow
+        follow = -follow
     concave = concave or convex
-    if not (concave or late):
-        return False
-    d_use = d_front if concave else c[_DWALL]
-    d_new = c[_DWALL] - d_use if follow[i] > 0 else -(c[_DWALL] - d_use)
-    _switch_to(i, yo, Yo, d_new if concave else 0.0, xf1 - tr * math.pi / 2, c[_CORNER_X_STD] if concave else
-               c[_INIT_X_STD], rejects, locked, c)
-    if concave:
-        await_[i] = True
-        turn[i] = tr
-    return True
+    d_use = d_front if concave else d_wall
+    d_new = d_wall - d_use if follow > 0 else -(d_wall - d_use)
+    return (concave or late, concave, convex, tr, d_new if concave else 0.0, xf1 - tr * math.pi / 2,
+            corner_x_std if concave else initial_x_std)
 
 
-@njit(cache=True)
-def _opening(i, front, rear, side_ok, lim, counter):  # pragma: no cover - compiled
-    """Count the periods a side has been open (no consistent pair, nothing within ``lim``); whether it is opening."""
+@njit(cache=True, inline="always")
+def _opening(front, rear, side_ok, lim, count):  # pragma: no cover - compiled
+    """A side open (no consistent pair, nothing within ``lim``) for ``count`` periods; whether it is opening."""
     far = ((not math.isfinite(front)) or front >= lim) and ((not math.isfinite(rear)) or rear >= lim)
-    counter[i] = counter[i] + 1 if ((not side_ok) and far) else 0
-    return counter[i] > 0 or (not math.isfinite(front)) or front >= lim
+    count = count + 1 if ((not side_ok) and far) else 0
+    return count, count > 0 or (not math.isfinite(front)) or front >= lim
 
 
 @njit(cache=True)
-def _switch_junction(i, ri, st, idx, yo, Yo, width, open_l, open_r, await_, turn, rejects, locked, front, ic,
-                     c):  # pragma: no cover - compiled
+def _stage_ahead(r, front_idx, front_x, front_cos, c, S, B):  # pragma: no cover - compiled
+    """A surface square to the path ahead (``Estimator._front_wall``): ``B[ahead]``, ``S[d_front]`` (m, from the
+    robot's centre)."""
+    rmin, rmax, spread = c[_RMIN], c[_RMAX], c[_FRONT_SPREAD]
+    for i in range(r.shape[0]):
+        all_ok = True
+        lo = math.inf
+        hi = -math.inf
+        for k in range(front_idx.shape[0]):
+            v = r[i, front_idx[k]]
+            ok = _ok(v, rmin, rmax)
+            ex = front_x[k] + (v if ok else 0.0) * front_cos[k]
+            if ok:
+                lo = min(lo, ex)
+                hi = max(hi, ex)
+            else:
+                all_ok = False
+        B[_B_AHEAD, i] = all_ok and (hi - lo < spread)
+        S[_S_DF, i] = lo
+
+
+@njit(cache=True)
+def _switch_to(i, yo, Yo, x0, x1, x_std, rejects, locked, heading_var):  # pragma: no cover - compiled
+    """Restart robot ``i``'s filter at ``(x0, x1)`` (a switch: rare, so the array arguments' cost does not matter)."""
+    yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = _restart(
+        yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1], x0, x1, x_std, heading_var)
+    locked[i] = False
+    rejects[i, 0] = 0
+    rejects[i, 1] = 0
+
+
+@njit(cache=True)
+def _stage_corner(r, idx, dt, yo, Yo, follow, turn, lost, end_seen, await_, rejects, locked, do_corner, ic, c, S, B,
+                  bo):  # pragma: no cover - compiled
+    """Wall modes: the followed wall's bookkeeping (``Estimator._track_wall_end``), the corner switch."""
+    rmin, near_max = c[_RMIN], c[_NEAR_MAX]
+    cc = (c[_DWALL], c[_CORNER_REACH], c[_CORNER_FALLBACK], c[_WALL_LOST], c[_FIRE_PERIOD], c[_CORNER_X_STD],
+          c[_INIT_X_STD])
+    two_geoms = ic[_N_GEOMS] == 2
+    for i in range(yo.shape[0]):
+        left = follow[i] > 0
+        followed = bo[_SVL, i] if left else bo[_SVR, i]
+        lost[i] = 0.0 if (followed or turn[i] != 0) else lost[i] + dt
+        f0, f1 = (idx[0], idx[1]) if left else (idx[2], idx[3])
+        end = (not _ok(r[i, f0], rmin, near_max)) and _ok(r[i, f1], rmin, near_max)
+        end_seen[i] = False if followed else (end_seen[i] or end)
+        if not do_corner:
+            continue
+        xf1 = state_one(yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1])[1]
+        sw, concave, convex, tr, x0, x1, x_std = _corner(xf1, B[_B_AHEAD, i], S[_S_DF, i], follow[i], lost[i],
+                                                         locked[i], end_seen[i], followed, two_geoms, cc)
+        if convex:
+            follow[i] = -follow[i]
+            lost[i] = 0.0
+            turn[i] = tr
+        if sw:
+            _switch_to(i, yo, Yo, x0, x1, x_std, rejects, locked, c[_HEADING_VAR])
+            bo[_SW, i] = True
+        if concave:
+            await_[i] = True
+            turn[i] = tr
+
+
+@njit(cache=True)
+def _stage_junction(r, idx, yo, Yo, width, open_l, open_r, await_, turn, rejects, locked, ic, c, S, B,
+                    bo):  # pragma: no cover - compiled
     """Corridor: at an L-turn or T-junction take the branch (``Estimator._switch_junction``)."""
-    xf1 = state_one(yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1])[1]
-    ahead, d_front = _front_wall(ri, front[0], front[1], front[2], c)
-    W = width[i]
-    lim = min(W, c[_RMAX])
-    open_left = _opening(i, ri[idx[0]], ri[idx[1]], st[7], lim, open_l)
-    open_right = _opening(i, ri[idx[2]], ri[idx[3]], st[8], lim, open_r)
-    some = open_l[i] >= ic[_CONFIRM] or open_r[i] >= ic[_CONFIRM]
-    aligned = abs(xf1) < c[_HALF_VALIDITY]
-    if not (ahead and some and d_front <= W / 2 + c[_JREACH] and aligned and not await_[i]):
-        return False
+    rmax, confirm, half_validity, reach = c[_RMAX], ic[_CONFIRM], c[_HALF_VALIDITY], c[_JREACH]
     pref = 1.0 if ic[_BRANCH] == 1 else -1.0
-    tr = pref if (open_left and open_right) else (1.0 if open_left else -1.0)
-    half = W / 2
-    _switch_to(i, yo, Yo, min(max(tr * (d_front - half), -W / 2), half), xf1 - tr * math.pi / 2, half, rejects,
-               locked, c)
-    await_[i] = True
-    turn[i] = tr
-    return True
+    for i in range(yo.shape[0]):
+        xf1 = state_one(yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1])[1]
+        W = width[i]
+        lim = min(W, rmax)
+        open_l[i], is_l = _opening(r[i, idx[0]], r[i, idx[1]], bo[_SVL, i], lim, open_l[i])
+        open_r[i], is_r = _opening(r[i, idx[2]], r[i, idx[3]], bo[_SVR, i], lim, open_r[i])
+        some = open_l[i] >= confirm or open_r[i] >= confirm
+        d_front = S[_S_DF, i]
+        if B[_B_AHEAD, i] and some and d_front <= W / 2 + reach and abs(xf1) < half_validity and not await_[i]:
+            tr = pref if (is_l and is_r) else (1.0 if is_l else -1.0)
+            half = W / 2
+            _switch_to(i, yo, Yo, min(max(tr * (d_front - half), -W / 2), half), xf1 - tr * math.pi / 2, half,
+                       rejects, locked, c[_HEADING_VAR])
+            await_[i] = True
+            turn[i] = tr
+            bo[_SW, i] = True
 
 
 @njit(cache=True)
-def _switch_side(i, st_l, st_r, yo, Yo, follow, lost, await_, rejects, locked, c):  # pragma: no cover - compiled
-    """Wall modes: the followed wall lost for ``wall_lost`` s and a wall on the other side: follow that one."""
-    left = follow[i] > 0
-    other = st_r if left else st_l
-    if not (lost[i] >= c[_WALL_LOST] and other[5] and not await_[i]):
-        return False
-    follow[i] = -follow[i]
-    _switch_to(i, yo, Yo, other[4], other[3], c[_INIT_X_STD], rejects, locked, c)
-    lost[i] = 0.0
-    return True
-
-
-@njit(cache=True)
-def _measure_robot(i, r, tab, idx, x_prev, p_prev00, width, follow, locked, ic, c):  # pragma: no cover - compiled
-    """The sonar states of robot ``i``: ``(s, s_left, s_right)`` (``Estimator._measure`` and the foreign check)."""
-    ri = r[i]
-    mode = ic[_MODE]
-    if mode == _CORRIDOR:
-        s = _measure(ri, tab[i], idx, _CORRIDOR, False, False, c)
-        if locked[i]:
-            drop_l, drop_r = _foreign(s, x_prev[0], p_prev00, width[i], c)
-            if drop_l or drop_r:
-                s = _measure(ri, tab[i], idx, _CORRIDOR, drop_l, drop_r, c)
-        return s, s, s
-    s_l = _measure(ri, tab[i], idx, _WALL_LEFT, False, False, c)
-    s_r = _measure(ri, tab[i], idx, _WALL_RIGHT, False, False, c)
-    return (s_l if follow[i] > 0 else s_r), s_l, s_r
-
-
-@njit(cache=True)
-def _robot(i, r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P, rejects, locked, await_, turn, width,
-           wide, follow, lost, end_seen, open_l, open_r, ic, c, idx, front, c1, c2, fo, bo, yo, Yo, yp,
-           Yp):  # pragma: no cover - compiled
-    """One period of robot ``i`` (``Estimator._step_reference`` for one row)."""
-    _ages(i, fresh, dt, age, interval, c)
-    x_prev = state_one(y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1])
-    s, s_l, s_r = _measure_robot(i, r, tab, idx, x_prev, x_prev[2], width, follow, locked, ic, c)
-    consistent = _track_width(i, s, width, wide, locked, ic, c) if ic[_MODE] == _CORRIDOR else True
-    r1, r2 = 1.0, 1.0
-    if ic[_KIND] == _FUZZY:
-        r1, r2 = fuzzy_one(_fuzzy_product(s, follow[i], ic, c), s[2], c[_P_LO], c[_P_HI], c[_D_LO], c[_D_HI], c1, c2,
-                           ic[_TNORM_MIN] == 1)
-    pred = _predict(i, x_prev, wheels, dt, r2, y, Y, yp, Yp, ic, c)
-    pp = (pred[3], pred[4], pred[5], pred[6])
-    v0, v1 = _valid(i, s, fresh, idx, pred[7], consistent, follow, await_, turn, ic, c)
-    fo[_DL, i], fo[_DR, i], fo[_DIFF, i], fo[_PHI, i] = s[0], s[1], s[2], s[3]
-    bo[_V1, i], bo[_SVL, i], bo[_SVR, i] = s[6], s[7], s[8]
-    fo[_XO0, i], fo[_XO1, i], fo[_R1, i], fo[_R2, i] = pred[0], pred[1], r1, r2
-    info = _sonar_update(i, s, v0, v1, consistent, r, idx, age, interval, (pred[0], pred[1], pred[2]), pp,
-                         r1, width, follow, rejects, locked, held, held_P, yp, Yp, fo, bo, ic, c)
-    if ic[_KIND] == _FUZZY or ic[_KIND] == _FIXED:
-        yo[i, 0], yo[i, 1] = yp[i, 0] + info[0], yp[i, 1] + info[1]
-        Yo[i, 0, 0], Yo[i, 0, 1] = Yp[i, 0, 0] + info[2], Yp[i, 0, 1] + info[3]
-        Yo[i, 1, 0], Yo[i, 1, 1] = Yp[i, 1, 0] + info[4], Yp[i, 1, 1] + info[5]
-    else:
-        yo[i, 0], yo[i, 1] = yp[i, 0], yp[i, 1]
-        Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1]
-    _switches(i, r, s, s_l, s_r, idx, dt, yo, Yo, width, follow, turn, lost, end_seen, await_, open_l, open_r,
-              rejects, locked, front, bo, ic, c)
-    return info[2] + info[5]
-
-
-@njit(cache=True)
-def _switches(i, r, s, s_l, s_r, idx, dt, yo, Yo, width, follow, turn, lost, end_seen, await_, open_l, open_r,
-              rejects, locked, front, bo, ic, c):  # pragma: no cover - compiled
-    """Wall bookkeeping, then the corner / junction and side switches of robot ``i``; writes ``bo[switched]``."""
-    mode, kind = ic[_MODE], ic[_KIND]
-    if mode != _CORRIDOR:
-        _wall_bookkeeping(i, r, idx, dt, s[7] if follow[i] > 0 else s[8], follow, turn, lost, end_seen, c)
-    switched = False
-    if ic[_CORNER_SWITCH] == 1 and kind != _SONAR:
-        if mode != _CORRIDOR:
-            switched = _switch_corner(i, r[i], s, yo, Yo, follow, turn, lost, end_seen, await_, rejects, locked,
-                                      front, ic, c)
-        elif ic[_BRANCH] != 2:
-            switched = _switch_junction(i, r[i], s, idx, yo, Yo, width, open_l, open_r, await_, turn, rejects,
-                                        locked, front, ic, c)
-    if ic[_N_GEOMS] == 2 and kind != _SONAR:
-        switched = _switch_side(i, s_l, s_r, yo, Yo, follow, lost, await_, rejects, locked, c) or switched
-    bo[_SW, i] = switched
-    bo[_WL, i] = lost[i] >= c[_WALL_LOST]
+def _stage_side(yo, Yo, follow, lost, await_, rejects, locked, c, S, B, bo):  # pragma: no cover - compiled
+    """Wall modes, both pairs: the followed wall lost for ``wall_lost`` s and a wall on the other side: follow it."""
+    wall_lost = c[_WALL_LOST]
+    for i in range(yo.shape[0]):
+        left = follow[i] > 0
+        other_ok = B[_B_RV, i] if left else B[_B_LV, i]
+        if lost[i] >= wall_lost and other_ok and not await_[i]:
+            z0, z1 = (S[_S_RX, i], S[_S_RP, i]) if left else (S[_S_LX, i], S[_S_LP, i])
+            follow[i] = -follow[i]
+            _switch_to(i, yo, Yo, z0, z1, c[_INIT_X_STD], rejects, locked, c[_HEADING_VAR])
+            lost[i] = 0.0
+            bo[_SW, i] = True
 
 
 @njit(cache=True)
@@ -638,12 +654,9 @@ def estimator_step(r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P,
         ``numpy.arcsin`` of :func:`pair_sines`.
     y, Y : ndarray, shapes (N, 2), (N, 2, 2)
         The filter's information vector and matrix (eqs. 22-23), read only.
-    age, interval : ndarray, shape (N, n_sonar)
-        The readings' ages (s) and reuse counts, updated in place.
-    held, held_P : ndarray, shapes (N, 2), (N, 2, 2)
-        The ``"sonar"`` estimator's held measurement, updated in place.
-    rejects, locked, await_, turn, width, wide, follow, lost, end_seen, open_l, open_r : ndarray, shape (N,) or (N, 2)
-        The estimator's per-robot state (``Estimator.reset``), updated in place.
+    age, interval, held, held_P, rejects, locked, await_, turn, width, wide, follow, lost, end_seen, open_l, open_r
+        The estimator's per-robot state (:meth:`Estimator.reset`: the readings' ages (s) and reuse counts, the
+        ``"sonar"`` estimator's held measurement, ...), updated in place.
     ic, c : ndarray
         The constants (:data:`INT_CONSTANTS`, :data:`FLOAT_CONSTANTS`).
     idx : ndarray, shape (4,), int
@@ -664,23 +677,40 @@ def estimator_step(r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P,
         its prediction.
     """
     n = r.shape[0]
-    fo = np.empty((12, n))
-    bo = np.zeros((12, n), dtype=np.bool_)
+    fo, bo = np.empty((12, n)), np.zeros((12, n), dtype=np.bool_)
+    S, B = np.empty((19, n)), np.zeros((6, n), dtype=np.bool_)
+    yo, Yo, yp, Yp = np.empty((n, 2)), np.empty((n, 2, 2)), np.empty((n, 2)), np.empty((n, 2, 2))
+    mode, kind = ic[_MODE], ic[_KIND]
+    switches = ic[_CORNER_SWITCH] == 1 and kind != _SONAR
+    _stage_ages(fresh, dt, age, interval, c[_REUSE])
+    _stage_measure(r, tab, idx, y, Y, width, follow, locked, ic, c, S, B, fo, bo)
+    _stage_predict(wheels, dt, y, Y, width, wide, locked, follow, ic, c, c1, c2, S, B, fo, bo, yp, Yp)
+    _stage_valid(fresh, idx, follow, await_, turn, ic, c, B, bo, S)
+    _stage_noise(r, idx, age, interval, width, follow, locked, ic, c, S, B, fo, bo)
+    _stage_fuse(rejects, locked, held, held_P, yp, Yp, yo, Yo, ic, c, S, B, fo, bo)
+    if switches:
+        _stage_ahead(r, front_idx, front_x, front_cos, c, S, B)
+    if mode != _CORRIDOR:
+        _stage_corner(r, idx, dt, yo, Yo, follow, turn, lost, end_seen, await_, rejects, locked, switches, ic, c, S,
+                      B, bo)
+    elif switches and ic[_BRANCH] != 2:
+        _stage_junction(r, idx, yo, Yo, width, open_l, open_r, await_, turn, rejects, locked, ic, c, S, B, bo)
+    if ic[_N_GEOMS] == 2 and kind != _SONAR:
+        _stage_side(yo, Yo, follow, lost, await_, rejects, locked, c, S, B, bo)
     P = np.empty((n, 2, 2))
-    yo = np.empty((n, 2))
-    Yo = np.empty((n, 2, 2))
-    yp = np.empty((n, 2))
-    Yp = np.empty((n, 2, 2))
-    front = (front_idx, front_x, front_cos)
-    for i in range(n):
-        tr_info = _robot(i, r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P, rejects, locked, await_,
-                         turn, width, wide, follow, lost, end_seen, open_l, open_r, ic, c, idx, front, c1, c2, fo, bo,
-                         yo, Yo, yp, Yp)
+    _stage_output(yo, Yo, held, held_P, lost, kind == _SONAR, c[_WALL_LOST], S, fo, bo, P)
+    return fo, bo, P, yo, Yo, yp, Yp
+
+
+@njit(cache=True)
+def _stage_output(yo, Yo, held, held_P, lost, hold, wall_lost, S, fo, bo, P):  # pragma: no cover - compiled
+    """The estimate ``(Y^-1 y, Y^-1)`` (the held one for the ``"sonar"`` estimator) and the sonar's share of Y."""
+    for i in range(yo.shape[0]):
         x0, x1, p00, p01, p10, p11 = state_one(yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1])
-        fo[_WS, i] = tr_info / (Yo[i, 0, 0] + Yo[i, 1, 1])
-        if ic[_KIND] == _SONAR:
+        fo[_WS, i] = S[_S_TI, i] / (Yo[i, 0, 0] + Yo[i, 1, 1])
+        if hold:
             x0, x1 = held[i, 0], held[i, 1]
             p00, p01, p10, p11 = held_P[i, 0, 0], held_P[i, 0, 1], held_P[i, 1, 0], held_P[i, 1, 1]
         fo[_X0, i], fo[_X1, i] = x0, x1
         P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1] = p00, p01, p10, p11
-    return fo, bo, P, yo, Yo, yp, Yp
+        bo[_WL, i] = lost[i] >= wall_lost

@@ -60,7 +60,7 @@ def _law_sinc(x):  # pragma: no cover - compiled
     return math.sin(x) / x
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def predict_one(y0, y1, a, b, c, d, f00, f01, f10, f11, q00, q01, q10, q11, v0, v1, has_x_pred):  # pragma: no cover
     """Eq. (24) for one robot (the body of :func:`predict_information2`), scalars in, scalars out.
 
@@ -114,7 +114,7 @@ def predict_information2(y, Y, F, Q, x_pred, has_x_pred):  # pragma: no cover - 
     return yo, Yo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def observation_one(z0, z1, a, b, c, d, m0, m1):  # pragma: no cover - compiled
     """Eq. (26) with ``H = I`` for one robot (the body of :func:`observation_information2`).
 
@@ -168,7 +168,7 @@ def _tri(x, lo, hi, n_sets, j):  # pragma: no cover - compiled
     return max(0.0, 1.0 - abs(x - (lo + h * j)) / h)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fuzzy_one(p, d, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pragma: no cover - compiled
     """Table 1's ``(R1, R2)`` for one robot (the body of :func:`fuzzy_factors`)."""
     if math.isnan(p):
@@ -217,7 +217,7 @@ def fuzzy_factors(product, diff, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pr
     return r1, r2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def odometry_one(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compiled
     """Eq. (20) for one robot (the body of :func:`odometry_step_nb`): ``(x_tilde, phi)`` after the period."""
     po = phi + omega * dt
@@ -227,7 +227,7 @@ def odometry_one(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compi
     return x_tilde + u * dt * math.sin(po), po
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def jacobian01_one(phi, u, omega, dt, exact):  # pragma: no cover - compiled
     """The one non-trivial entry ``F[0, 1]`` of eq. (20)'s Jacobian for one robot (``F[0, 0] = F[1, 1] = 1``)."""
     if exact:
@@ -236,7 +236,7 @@ def jacobian01_one(phi, u, omega, dt, exact):  # pragma: no cover - compiled
     return u * dt * math.cos(phi + omega * dt)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def noise_one(phi, v_l, v_r, dt, b, wheel_noise, q_tick, radius_error, track_error, f0, f1):  # pragma: no cover
     """``(Q00, Q01, Q11)`` of eq. (24)'s process noise for one robot (the body of :func:`odometry_noise_nb`)."""
     qt2 = q_tick**2
@@ -311,7 +311,7 @@ def law_commands(x_tilde, phi, k1, k2, a1, a2, k, u_d):  # pragma: no cover - co
     return u, w
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state_one(y0, y1, a, b, c, d):  # pragma: no cover - compiled
     """``(x0, x1, P00, P01, P10, P11)`` of ``(Y^-1 y, Y^-1)`` for one robot (the body of :func:`state_from_info2`)."""
     det = a * d - b * c
