@@ -7,11 +7,13 @@ Measures, in the same run:
   Python loop over N single-robot controllers doing the same work.
 
 - each compiled kernel of the stack (``design/stack/_kernels.py``) against the numpy reference it replaced, at
-  N = 1 and N = 1000 (the call overhead the kernels remove, and their cost on a batch).
+  N = 1 and N = 1000 (the call overhead the kernels remove, and their cost on a batch);
+- ``Estimator.step`` compiled (one numba kernel per period, ``design/stack/_estimator_kernels.py``) against its numpy
+  reference (``EstimatorSettings(backend="reference")``) on the same observations, at N = 1 and N = 1000.
 
 Prints microseconds per robot-step and the ratios. Usage::
 
-    python benchmarks/bench_controller.py [--n 1000] [--steps 200]
+    python benchmarks/bench_controller.py [--n 1000] [--steps 200] [--kernels]
 """
 
 from __future__ import annotations
@@ -111,15 +113,39 @@ def bench_kernels(robot, gains) -> None:
             print(f"    {name:34s} kernel {tk * 1e6:8.2f}  numpy {tr * 1e6:8.2f}  -> {tr / tk:5.1f}x")
 
 
+def bench_estimator(robot, steps: int) -> None:
+    """``Estimator.step`` compiled against its numpy reference, us per period (best of 3 runs of ``steps`` periods)."""
+    from corridornav.design.stack.estimator import Estimator, EstimatorSettings
+
+    rng = np.random.default_rng(4)
+    print("Estimator.step, compiled vs numpy reference (us per period, best of 3):")
+    for n in (1, 1000):
+        obs = _observations(n, steps if n == 1 else max(10, steps // 4), rng, robot.sonar.n)
+        per = {}
+        for backend in ("compiled", "reference"):
+            est = Estimator(robot, settings=EstimatorSettings(backend=backend))
+
+            def run(est=est, obs=obs, n=n):
+                est.reset(n)
+                for o in obs:
+                    est.step(o)
+
+            run()  # JIT / cache load
+            per[backend] = _time(run) / len(obs)
+        print(f"  N = {n:4d}: compiled {per['compiled'] * 1e6:9.1f}  numpy {per['reference'] * 1e6:9.1f}  -> "
+              f"{per['reference'] / per['compiled']:5.1f}x")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="robots in the batch")
     ap.add_argument("--steps", type=int, default=200, help="steps per timing")
     ap.add_argument("--loop-robots", type=int, default=100, help="robots timed in the naive loop (scaled to --n)")
-    ap.add_argument("--kernels", action="store_true", help="only the kernels against their numpy references")
+    ap.add_argument("--kernels", action="store_true", help="only the kernels and the estimator's period against the numpy")
     args = ap.parse_args(argv)
     gains, robot = load_gains("paper"), load_robot("pioneer-2dx")
     bench_kernels(robot, gains)
+    bench_estimator(robot, args.steps)
     if args.kernels:
         return
     rng = np.random.default_rng(0)

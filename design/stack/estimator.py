@@ -13,6 +13,10 @@ do-mpc's ``estimator.make_step(y)``):
    outliers and relocalises after persistent rejections;
 4. corners and junctions: the followed wall or corridor changes (see :class:`EstimatorSettings`).
 
+The period runs as one numba kernel over the robots (:mod:`._estimator_kernels`, ``EstimatorSettings.backend =
+"compiled"``, the default); the numpy code below (:meth:`Estimator._step_reference`) stays as its oracle and as the
+path of rings whose side transducers are not one pair per side (``docs/controller.md``, "The compiled period").
+
 Legend: ``x_tilde`` (m) lateral error (eq. 18, or ``d_tilde`` of eq. 10 along a wall), ``phi``
 (rad) heading error, ``W`` (m) the corridor's width as measured, ``turn`` +1 left / -1 right.
 The choices are documented in ``docs/controller.md``.
@@ -232,6 +236,11 @@ class Estimate:
         Fuzzy covariance factors (Table 1).
     weight_sonar : ndarray, shape (N,)
         The sonar's share ``tr(I_sonar)/tr(Y)`` of the fused information.
+
+    Notes
+    -----
+    The compiled backend returns views of a few per-period buffers (``x`` and ``x_odo`` are columns of one, the
+    masks of another): new arrays every period, but copy a field before writing into it.
     """
 
     x: np.ndarray
