@@ -44,7 +44,8 @@ from ._kernels import (
     state_one,
 )
 
-__all__ = ["BOOL_FIELDS", "FLOAT_CONSTANTS", "FLOAT_FIELDS", "INT_CONSTANTS", "estimator_step", "pair_sines"]
+__all__ = ["BOOL_FIELDS", "FLOAT_CONSTANTS", "FLOAT_FIELDS", "INT_CONSTANTS", "estimator_step", "observation_ok",
+           "pair_sines"]
 
 #: Names of the float constants, in the order of the array ``c`` (m, rad, s or dimensionless).
 FLOAT_CONSTANTS = (
@@ -127,6 +128,19 @@ def _geometry(c):  # pragma: no cover - compiled
     """The constants of eqs. (16)-(18) as a tuple (passed to the per-robot helpers by value)."""
     return (c[_RMIN], c[_RMAX], c[_SMAX], c[_SP_L], c[_SP_R], c[_XS_L], c[_XS_R], c[_Y_L], c[_Y_R], c[_FAR_L],
             c[_FAR_R], c[_DIFF_D], c[_DWALL], c[_GX_A], c[_GX_B])
+
+
+@njit(cache=True)
+def observation_ok(r, wheels):  # pragma: no cover - compiled
+    """Whether no reading is negative or infinite (NaN: never read) and every wheel speed is finite."""
+    for i in range(r.shape[0]):
+        for j in range(r.shape[1]):
+            v = r[i, j]
+            if v < 0.0 or v == math.inf:
+                return False
+        if not (math.isfinite(wheels[i, 0]) and math.isfinite(wheels[i, 1])):
+            return False
+    return True
 
 
 @njit(cache=True)

@@ -384,11 +384,15 @@ class Estimator:
             raise ValueError("Controller.step: call reset(n) before the first step")
         if not isinstance(obs, Observation):
             raise TypeError(f"Controller.step: expected an Observation, got {type(obs).__name__}")
-        r = check_ranges(obs.ranges, self.robot.sonar, self.n)
-        fresh = np.asarray(obs.fresh, dtype=bool)
-        if fresh.shape != r.shape:
-            raise ValueError(f"Observation.fresh: expected shape {r.shape} like ranges, got shape {fresh.shape}")
-        w = check_wheel_speeds(obs.wheel_speeds, self.n)
+        arrays = self._checked_arrays(obs)
+        if arrays is None:  # the full checks, which name what is wrong
+            r = check_ranges(obs.ranges, self.robot.sonar, self.n)
+            fresh = np.asarray(obs.fresh, dtype=bool)
+            if fresh.shape != r.shape:
+                raise ValueError(f"Observation.fresh: expected shape {r.shape} like ranges, got shape {fresh.shape}")
+            w = check_wheel_speeds(obs.wheel_speeds, self.n)
+        else:
+            r, fresh, w = arrays
         try:
             t = float(obs.t)
         except (TypeError, ValueError):
@@ -403,6 +407,21 @@ class Estimator:
             if ts.shape != (self.n, 2):
                 raise ValueError(f"Observation.true_state: expected shape ({self.n}, 2), got shape {ts.shape}")
         return r, fresh, w, dt
+
+    def _checked_arrays(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The compiled backend's check of the common case: float64 readings and wheel speeds, bool ``fresh``, of the
+        right shapes, readings neither negative nor infinite, wheel speeds finite (one compiled pass,
+        :func:`._estimator_kernels.observation_ok`); ``(ranges, fresh, wheel_speeds)``, or None to run the full checks
+        of :func:`.check_ranges` and :func:`.check_wheel_speeds`."""
+        if self.backend != "compiled":
+            return None
+        r, fresh, w = obs.ranges, obs.fresh, obs.wheel_speeds
+        shape = (self.n, self.robot.sonar.n)
+        if not (type(r) is np.ndarray and type(fresh) is np.ndarray and type(w) is np.ndarray
+                and r.dtype == np.float64 and fresh.dtype == np.bool_ and w.dtype == np.float64
+                and r.shape == shape and fresh.shape == shape and w.shape == (self.n, 2)):
+            return None
+        return (r, fresh, w) if _estimator_kernels().observation_ok(r, w) else None
 
     def _measure(self, r: np.ndarray) -> tuple[SonarState, dict[str, SonarState]]:
         """The sonar states for each robot's followed wall (eqs. 16-18 / 10); also each side's own, wall modes."""

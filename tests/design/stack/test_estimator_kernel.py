@@ -220,3 +220,42 @@ def test_backend_is_validated_and_reported(pioneer):
     r = np.full((1, ring24.sonar.n), 5.0)
     e = est.step(Observation(t=0.0, ranges=r, fresh=np.ones_like(r, bool), wheel_speeds=np.zeros((1, 2))))
     assert np.all(np.isfinite(e.x))
+
+
+@pytest.mark.parametrize("bad,match", [
+    ({"ranges": -1.0}, r"Observation\.ranges: expected ranges >= 0 m \(NaN for never read\), got -1\.0 at robot 1, "
+                       r"transducer 3"),
+    ({"ranges": np.inf}, r"Observation\.ranges: expected finite ranges \(range_max = 5\.0 m for no echo\), got inf at "
+                         r"robot 1, transducer 3"),
+    ({"wheels": np.nan}, r"Observation\.wheel_speeds: expected finite wheel speeds in m/s, got \[nan, 0\.3\] for robot 1"),
+    ({"shape": (2, 15)}, r"Observation\.ranges: expected shape \(2, 16\)"),
+    ({"fresh": (2, 15)}, r"Observation\.fresh: expected shape \(2, 16\) like ranges, got shape \(2, 15\)"),
+])
+def test_bad_observations_raise_the_same_errors_on_both_backends(pioneer, bad, match):
+    """The compiled backend's one-pass check defers to the full checks, so a bad observation is named the same way."""
+    r = np.full(bad.get("shape", (2, 16)), 1.0)
+    wheels = np.full((2, 2), 0.3)
+    if "ranges" in bad:
+        r[1, 3] = bad["ranges"]
+    if "wheels" in bad:
+        wheels[1, 0] = bad["wheels"]
+    fresh = np.ones(bad.get("fresh", r.shape), bool)
+    for backend in ("compiled", "reference"):
+        est = Estimator(pioneer, settings=EstimatorSettings(backend=backend))
+        est.reset(2)
+        with pytest.raises(ValueError, match=match):
+            est.step(Observation(t=0.0, ranges=r, fresh=fresh, wheel_speeds=wheels))
+
+
+def test_plain_lists_and_other_dtypes_run_the_full_checks(pioneer):
+    """Input the one-pass check does not take (lists, float32, int fresh) is converted as the reference converts it."""
+    r = np.full((1, 16), 5.0)
+    r[0, [0, 15, 7, 8]] = 0.564
+    obs = [Observation(t=0.0, ranges=r.tolist(), fresh=np.ones((1, 16), int), wheel_speeds=[[0.3, 0.3]]),
+           Observation(t=0.1, ranges=r.astype(np.float32), fresh=np.ones((1, 16), bool),
+                       wheel_speeds=np.full((1, 2), 0.3, np.float32))]
+    ests = [Estimator(pioneer, settings=EstimatorSettings(backend=b)) for b in ("reference", "compiled")]
+    for est in ests:
+        est.reset(1)
+    for k, o in enumerate(obs):
+        _same_estimate(ests[0].step(o), ests[1].step(o), k)
