@@ -24,6 +24,8 @@ from corridornav.design.stack.estimator import Estimate, Estimator, EstimatorSet
 from corridornav.design.stack.fuzzy import FuzzyCovariance
 from corridornav.design.stack.sonar_state import SonarState
 from corridornav.sim import simulate
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from corridornav import load_gains
 
@@ -259,3 +261,25 @@ def test_plain_lists_and_other_dtypes_run_the_full_checks(pioneer):
         est.reset(1)
     for k, o in enumerate(obs):
         _same_estimate(ests[0].step(o), ests[1].step(o), k)
+
+
+_READING = st.one_of(st.floats(0.0, 6.0), st.just(float("nan")), st.just(5.0), st.just(0.564))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(_READING, min_size=16, max_size=16), min_size=1, max_size=4),
+       st.lists(st.booleans(), min_size=16, max_size=16), st.floats(-0.6, 0.6), st.floats(-0.6, 0.6),
+       st.sampled_from(["corridor", "wall-left", "wall-right"]))
+def test_any_readings_give_the_same_finite_estimate(rows, fresh, v_l, v_r, mode):
+    """Whatever the readings (NaN, no echo, below range_min, a consistent pair), both backends agree and stay finite."""
+    robot = load_robot("pioneer-2dx")
+    ests = [Estimator(robot, mode, None if mode == "corridor" else 0.5, EstimatorSettings(backend=b))
+            for b in ("reference", "compiled")]
+    for est in ests:
+        est.reset(1)
+    for k, row in enumerate(rows):
+        r = np.minimum(np.array([row]), robot.sonar.range_max)
+        obs = Observation(t=0.1 * k, ranges=r, fresh=np.array([fresh]), wheel_speeds=np.array([[v_l, v_r]]))
+        a, b = ests[0].step(obs), ests[1].step(obs)
+        _same_estimate(a, b, k)
+        assert np.all(np.isfinite(b.x)) and np.all(np.isfinite(b.P))
