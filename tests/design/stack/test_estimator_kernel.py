@@ -283,3 +283,29 @@ def test_any_readings_give_the_same_finite_estimate(rows, fresh, v_l, v_r, mode)
         a, b = ests[0].step(obs), ests[1].step(obs)
         _same_estimate(a, b, k)
         assert np.all(np.isfinite(b.x)) and np.all(np.isfinite(b.P))
+
+
+@pytest.mark.parametrize("mode,d_wall", [("corridor", None), ("wall-right", 0.5)])
+def test_controller_info_equal_on_random_scenes(mode, d_wall):
+    """The deployed Controller on the random scenes: commands and every ``Command.info`` field (NEES included)."""
+    robot = load_robot("pioneer-2dx")
+    ctls = [Controller(GAINS, robot, mode, d_wall, backend=b) for b in ("reference", "compiled")]
+    rng = np.random.default_rng(12)
+    n = 32
+    width = rng.choice([1.4, 1.6], n)
+    state = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.2, 0.2, n)])
+    for ctl in ctls:
+        ctl.reset(n, state)
+    feat, d_front = np.zeros((n, 3), bool), np.ones(n)
+    for k in range(60):
+        state = _drive(rng, state, n, limit=0.6)
+        feat, d_front = _features(rng, feat, d_front)
+        r = _scene(robot.sonar, rng, state, width, feat, d_front)
+        obs = Observation(t=0.1 * k, ranges=r, fresh=rng.random(r.shape) < 0.6,
+                          wheel_speeds=rng.uniform(0.0, 0.4, (n, 2)), true_state=state.copy())
+        a, b = ctls[0].step(obs), ctls[1].step(obs)
+        for name in ("u", "omega", "saturated"):
+            _same(getattr(a, name), getattr(b, name), f"period {k}: Command.{name}")
+        assert a.info.keys() == b.info.keys() and "nees" in a.info
+        for key in a.info:
+            _same(a.info[key], b.info[key], f"period {k}: info[{key!r}]")
