@@ -158,12 +158,14 @@ def test_junction_switch(pioneer, left, right, branch, turn):
     assert e.x[0, 0] == pytest.approx(turn * (1.1 - 0.7), abs=0.02)  # x_tilde = turn (d_front - W/2)
 
 
+@pytest.mark.parametrize("backend", ["compiled", "reference"])
 @pytest.mark.parametrize("outer", ["right", None])
-def test_junction_with_both_pairs_blind(pioneer, outer):
+def test_junction_with_both_pairs_blind(pioneer, outer, backend):
     """Both side pairs lose their walls in one firing (a side-sonar fault, no wall end seen) before a wall ahead: an
     L-turn whose outer wall a diagonal transducer sees running on ahead turns to the other side (before: the
     blind wall side was taken for the `branch`); with no wall running on (a T) the `branch` is taken."""
-    est = Estimator(pioneer, settings=EstimatorSettings(branch="right"))
+    est = Estimator(pioneer, settings=EstimatorSettings(branch="right", backend=backend))
+    assert est.backend == backend
     est.reset(1)
     for k in range(20):
         est.step(_obs(_corridor(pioneer, 0.0), k))
@@ -179,9 +181,11 @@ def test_junction_with_both_pairs_blind(pioneer, outer):
     assert e.switched[0] and e.turn[0] == (1.0 if outer == "right" else -1.0)
 
 
-def test_wall_end_needs_the_rear_transducer_to_fire_again(pioneer):
+@pytest.mark.parametrize("backend", ["compiled", "reference"])
+def test_wall_end_needs_the_rear_transducer_to_fire_again(pioneer, backend):
     """A pair's wall is seen to end only when the rear transducer, fired after the front one lost it, still sees it."""
-    est = Estimator(pioneer)
+    est = Estimator(pioneer, settings=EstimatorSettings(backend=backend))
+    assert est.backend == backend
     est.reset(1)
     for k in range(10):
         est.step(_obs(_corridor(pioneer, 0.0), k))
