@@ -1,6 +1,6 @@
 """The tuner against scipy COBYLA and a random search on the full design problem, judged by the same campaign.
 
-Run: ``python benchmarks/bench_tune.py [--runs 300] [--budget 120] [--seed 0] [--maps a,b,...]``
+Run: ``python benchmarks/bench_tune.py [--runs 300] [--budget 120] [--seconds S] [--seed 0] [--maps a,b,...]``
 
 The full problem (pioneer-2dx, the paper's corridor, ``corner_bound = true``, ``turn_rate_bound = "tight"``):
 variables ``k1, k2, a1, a2, k`` of the law and the avoidance's ``k_psi`` (with ``gamma = k_psi/10``, the paper's
@@ -17,9 +17,14 @@ tuner, ``select_design`` picks among its candidates exactly as ``corridornav des
   the corner bound at the campaign maps' narrowest corner, the paper's avoidance constants or the budget filled)
   then ``select_design`` (campaigns stopped once a candidate cannot qualify, verification once one qualifies);
 - ``COBYLA``: scipy.optimize.minimize(method="COBYLA") on the settling time with every constraint's margin as an
-  inequality, from the paper's gains, ``--budget`` evaluations;
-- ``random``: ``--budget`` log-uniform samples of the box (seeded ``numpy.random.Generator``), the feasible one
-  that settles fastest.
+  inequality, ``--budget`` evaluations per start, first from the paper's gains, then restarted from seeded
+  log-uniform points of the box until it has had the tuner's design time (wall clock, measured in the same run;
+  ``--seconds`` to set it); the best feasible result;
+- ``random``: log-uniform samples of the box (seeded ``numpy.random.Generator``) for the same time, the feasible
+  one that settles fastest.
+
+The peers get the same wall time as the tuner, so "in less time" is the time to a design that holds every
+constraint: a peer that finds none in that time has not matched the tuner.
 
 Prints, per method: settling time (and the paper's over it), whether every constraint and every required analytic
 claim holds, campaign failures / runs, the one-sided 95 % Clopper-Pearson bound, success against the paper's on
@@ -73,9 +78,20 @@ class FullProblem:
         return float(max(settling_time(g, z0, sp.dt, sp.band, 3 * sp.task.horizon) for z0 in sp.worst_states))
 
 
-def cobyla(prob, budget):
+def _feasible(prob, g):
+    return all(c.holds for c in prob.constraints(g).values())
+
+
+def cobyla(prob, budget, seconds, seed):
+    """Multi-start COBYLA for ``seconds`` of wall time (the tuner's design time, measured in the same run).
+
+    The first start is the paper's gains; each later one a log-uniform point of the box (seeded). Each run gets
+    ``budget`` evaluations. Returns the best feasible result (gains, settling, True, seconds when it was found,
+    starts) or the last result when none was feasible (``False``).
+    """
     from scipy.optimize import minimize
 
+    rng = np.random.default_rng(seed)
     start = np.array([prob.paper.k1, prob.paper.k2, prob.paper.a1, prob.paper.a2, prob.paper.k, prob.paper.k_psi, 1.0])
     cache = {}
 
@@ -91,26 +107,43 @@ def cobyla(prob, budget):
         t = prob.settling(prob.gains(v))
         return t if math.isfinite(t) else 1e3
 
-    r = minimize(obj, start, method="COBYLA", constraints=[{"type": "ineq", "fun": margins},
-                                                            {"type": "ineq", "fun": lambda v: np.concatenate([v - LO, HI - v])}],
-                 options={"maxiter": budget, "rhobeg": 0.05})
-    g = prob.gains(r.x)
-    return g, prob.settling(g), bool(np.all(margins(r.x) >= -1e-9))
+    t0, starts = time.perf_counter(), 0
+    best = (None, math.inf, False, math.nan)
+    last = None
+    while starts == 0 or time.perf_counter() - t0 < seconds:
+        r = minimize(obj, start, method="COBYLA",
+                     constraints=[{"type": "ineq", "fun": margins},
+                                  {"type": "ineq", "fun": lambda v: np.concatenate([v - LO, HI - v])}],
+                     options={"maxiter": budget, "rhobeg": 0.05})
+        starts += 1
+        g = prob.gains(r.x)
+        ts, ok = prob.settling(g), bool(np.all(margins(r.x) >= -1e-9))
+        last = (g, ts, False, time.perf_counter() - t0)
+        if ok and ts < best[1]:
+            best = (g, ts, True, time.perf_counter() - t0)
+        start = np.exp(rng.uniform(np.log(np.maximum(LO, 1e-3)), np.log(HI)))
+    return (*(best if best[2] else last), starts)
 
 
-def random_search(prob, budget, seed):
+def random_search(prob, seconds, seed):
+    """Log-uniform samples of the box for ``seconds`` of wall time; the feasible one that settles fastest.
+
+    Returns (gains or None, settling, feasible, seconds when the best was found, samples).
+    """
     rng = np.random.default_rng(seed)
     lo, hi = np.maximum(LO, 1e-3), HI
-    best, best_t = None, math.inf
-    for _ in range(budget):
+    best, best_t, t_best, n = None, math.inf, math.nan, 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        n += 1
         v = np.exp(rng.uniform(np.log(lo), np.log(hi)))
         g = prob.gains(v)
         t = prob.settling(g)
         if t >= best_t:
             continue  # cannot improve: skip the (costlier) constraint evaluation
-        if all(c.holds for c in prob.constraints(g).values()):
-            best, best_t = g, t
-    return best, best_t, best is not None
+        if _feasible(prob, g):
+            best, best_t, t_best = g, t, time.perf_counter() - t0
+    return best, best_t, best is not None, t_best, n
 
 
 def analytic_failures(g, robot, task):
@@ -163,7 +196,9 @@ def _tuner(robot, task, paper_gains, ev, seed):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=300)
-    ap.add_argument("--budget", type=int, default=120)
+    ap.add_argument("--budget", type=int, default=120, help="COBYLA evaluations per start")
+    ap.add_argument("--seconds", type=float, default=None,
+                    help="wall time of each peer (default: the tuner's design time in this run)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--maps", default=None, help="comma-separated campaign maps (default: the task's campaign maps)")
     args = ap.parse_args()
@@ -181,21 +216,31 @@ def main() -> None:
     chosen, t_design = _tuner(robot, task, paper_gains, ev, args.seed)
     rows = {"tuner": campaign_row("tuner", chosen.gains, chosen.settling, chosen.holds, t_design, ev, args.seed, paper,
                                   robot, task)}
-    t0 = time.perf_counter()
-    g, ts, feas = cobyla(prob, args.budget)
-    rows["COBYLA"] = campaign_row("COBYLA", g, ts, feas, time.perf_counter() - t0, ev, args.seed, paper, robot, task)
-    print(f"         ({prob.evaluations} constraint evaluations)")
+    # the peers get the tuner's design time (wall clock, this run): time to a design, not evaluations, is compared
+    seconds = max(t_design, 1.0) if args.seconds is None else args.seconds
+    print(f"peers: {seconds:.1f} s of wall time each (the tuner's design time)", flush=True)
+    g, ts, feas, t_found, starts = cobyla(prob, args.budget, seconds, args.seed)
+    print(f"COBYLA   {starts} start(s), {prob.evaluations} constraint evaluations; "
+          + (f"best feasible design found after {t_found:.1f} s" if feas else "no feasible design"), flush=True)
+    rows["COBYLA"] = campaign_row("COBYLA", g, ts, feas, t_found if feas else math.inf, ev, args.seed, paper, robot,
+                                  task)
 
     prob = FullProblem(robot, task)
-    t0 = time.perf_counter()
-    g, ts, feas = random_search(prob, args.budget, args.seed)
+    g, ts, feas, t_found, n = random_search(prob, seconds, args.seed)
     if g is None:
-        print(f"random   no feasible sample in {args.budget} ({time.perf_counter() - t0:.1f} s)")
+        print(f"random   no feasible sample in {n} samples ({seconds:.1f} s)")
+        rows["random"] = (math.inf, math.inf)
     else:
-        rows["random"] = campaign_row("random", g, ts, feas, time.perf_counter() - t0, ev, args.seed, paper, robot, task)
+        print(f"random   {n} samples; best feasible found after {t_found:.1f} s")
+        rows["random"] = campaign_row("random", g, ts, feas, t_found, ev, args.seed, paper, robot, task)
     for name, (secs, settle) in rows.items():
-        if name != "tuner":
-            print(f"tuner against {name}: settling {settle / rows['tuner'][1]:.2f}x faster, design time "
+        if name == "tuner":
+            continue
+        if not math.isfinite(secs):
+            print(f"tuner against {name}: {name} found no design that holds every constraint in the tuner's "
+                  f"{seconds:.1f} s; the tuner's design ({rows['tuner'][1]:.1f} s settling) took {rows['tuner'][0]:.1f} s")
+        else:
+            print(f"tuner against {name}: settling {settle / rows['tuner'][1]:.2f}x faster, time to a design "
                   f"{rows['tuner'][0] / secs:.2f}x of its")
 
 
