@@ -334,7 +334,7 @@ def _stage_valid(fresh, idx, follow, await_, turn, ic, c, B, bo, S):  # pragma: 
             if (not await_[i]) and seen:
                 turn[i] = 0.0
         elif corner:
-            await_[i] = await_[i] and turned
+            await_[i] = await_[i] and (turned or not (bo[_SVL, i] and bo[_SVR, i]))
             if not await_[i]:
                 turn[i] = 0.0
         ok = any_fresh and not await_[i]

@@ -736,8 +736,10 @@ class Estimator:
             self._await_new_wall &= seen | (np.abs(self.filter.x[:, 1]) >= self.settings.reacquire_heading)
             self._turn = np.where(~self._await_new_wall & seen, 0.0, self._turn)
         elif self.corner_switch:
-            # after a junction the old corridor's walls are in view until the robot has turned
-            self._await_new_wall &= np.abs(self.filter.x[:, 1]) >= self.settings.reacquire_heading
+            # after a junction the old corridor's walls are in view until the robot has turned, and a lone pair may
+            # still see the old corridor's wall or its end at a slant: re-acquire on a two-sided fix
+            both = s.side_valid["left"] & s.side_valid["right"]
+            self._await_new_wall &= (np.abs(self.filter.x[:, 1]) >= self.settings.reacquire_heading) | ~both
             self._turn = np.where(self._await_new_wall, self._turn, 0.0)
         return s.valid & any_fresh[:, None] & ~self._await_new_wall[:, None]
 

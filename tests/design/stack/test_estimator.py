@@ -159,6 +159,29 @@ def test_junction_switch(pioneer, left, right, branch, turn):
 
 
 @pytest.mark.parametrize("backend", ["compiled", "reference"])
+def test_after_a_junction_a_lone_pair_does_not_reacquire(pioneer, backend):
+    """After a junction switch the sonar is re-acquired on a two-sided fix only: a lone pair can still see the old
+    corridor's wall or its end at a slant (a T-junction taken early with a sonar fault: the first, ungated fix set
+    the heading 20 deg off and the robot drove into the far wall)."""
+    est = Estimator(pioneer, settings=EstimatorSettings(branch="right", backend=backend))
+    est.reset(1)
+    for k in range(20):
+        est.step(_obs(_corridor(pioneer, 0.0), k))
+    for k in range(20, 30):
+        e = est.step(_obs(_junction_scene(pioneer, k, False, False), k))
+        if e.switched[0]:
+            break
+    assert e.switched[0]
+    # the robot has turned into the branch: heading estimate near 0 (set directly; the wheels do not move here)
+    est.filter.y = np.einsum("nij,nj->ni", est.filter.Y, np.array([[0.0, 0.05]]))
+    lone = _corridor(pioneer, 0.1, left=False)
+    e = est.step(_obs(lone, 31))
+    assert not e.used[0].any() and est._await_new_wall[0]
+    e = est.step(_obs(_corridor(pioneer, 0.1), 32))
+    assert e.used[0].any() and not est._await_new_wall[0]
+
+
+@pytest.mark.parametrize("backend", ["compiled", "reference"])
 @pytest.mark.parametrize("outer", ["right", None])
 def test_junction_with_both_pairs_blind(pioneer, outer, backend):
     """Both side pairs lose their walls in one firing (a side-sonar fault, no wall end seen) before a wall ahead: an
