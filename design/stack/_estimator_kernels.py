@@ -60,12 +60,12 @@ FLOAT_CONSTANTS = (
     "reacquire", "corner_reach", "corner_fallback", "heading_var", "corner_x_std", "initial_x_std",
     "junction_reach", "wall_lost", "fire_period", "half_validity", "front_spread",
     "track_width", "wheel_noise", "q_tick", "radius_error", "track_error", "floor_x", "floor_phi",
-    "product_lo", "product_hi", "diff_lo", "diff_hi",
+    "product_lo", "product_hi", "diff_lo", "diff_hi", "max_heading",
 )
 (_RMIN, _RMAX, _SMAX, _SP_L, _SP_R, _XS_L, _XS_R, _Y_L, _Y_R, _FAR_L, _FAR_R, _DIFF_D, _GX_A, _GX_B, _DWALL, _TWO_DWALL,
  _NEAR_MAX, _NOISE_REL, _SONAR_FLOOR, _REUSE, _WTOL, _ONE_VAR, _THRESHOLD, _REACQ, _CORNER_REACH, _CORNER_FALLBACK,
  _HEADING_VAR, _CORNER_X_STD, _INIT_X_STD, _JREACH, _WALL_LOST, _FIRE_PERIOD, _HALF_VALIDITY, _FRONT_SPREAD, _TRACK,
- _WHEEL_NOISE, _Q_TICK, _RADIUS_ERR, _TRACK_ERR, _FLOOR_X, _FLOOR_PHI, _P_LO, _P_HI, _D_LO, _D_HI) = range(45)
+ _WHEEL_NOISE, _Q_TICK, _RADIUS_ERR, _TRACK_ERR, _FLOOR_X, _FLOOR_PHI, _P_LO, _P_HI, _D_LO, _D_HI, _MAXH) = range(46)
 
 #: Names of the int constants, in the order of the array ``ic``.
 INT_CONSTANTS = (
@@ -393,8 +393,9 @@ def _covariance(phi, svl, svr, mode, sq, g):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _gate(nu0, nu1, s0, s1, v0, v1, consistent, locked, n0, n1, thr, gr, grx):  # pragma: no cover - compiled
-    """Per-component chi-square(1) gate with its counters ``n0, n1`` (``Estimator._gate``).
+def _gate(nu0, nu1, s0, s1, v0, v1, consistent, locked, n0, n1, thr, gr, grx, meas):  # pragma: no cover - compiled
+    """Per-component chi-square(1) gate with its counters ``n0, n1`` (``Estimator._gate``); ``meas``: the predicted
+    heading is within the pairs' range (no relocalisation otherwise).
 
     Returns ``(rejected0, rejected1, relocalise0, relocalise1, n0, n1)``.
     """
@@ -409,8 +410,8 @@ def _gate(nu0, nu1, s0, s1, v0, v1, consistent, locked, n0, n1, thr, gr, grx):  
     elif v1 and not rej1:
         n1 = 0
     reloc1 = rej1 and gr > 0 and n1 >= gr
-    reloc0 = (rej0 and grx > 0 and n0 >= grx) or (reloc1 and rej0)
-    return rej0, rej1, reloc0, reloc1, n0, n1
+    reloc0 = ((rej0 and grx > 0 and n0 >= grx) or (reloc1 and rej0)) and meas
+    return rej0, rej1, reloc0, reloc1 and meas, n0, n1
 
 
 @njit(cache=True, inline="always")
@@ -474,7 +475,7 @@ def _stage_fuse(rejects, locked, held, held_P, yp, Yp, yo, Yo, ic, c, S, B, fo, 
             nu1 = z1 - fo[_XO1, i] if v1 else 0.0
             rej0, rej1, reloc0, reloc1, rejects[i, 0], rejects[i, 1] = _gate(
                 nu0, nu1, pp[0] + R00, pp[3] + R11, v0, v1, B[_B_CONS, i], locked[i], rejects[i, 0], rejects[i, 1],
-                c[_THRESHOLD], ic[_GATE_RESET], ic[_GATE_RESET_X])
+                c[_THRESHOLD], ic[_GATE_RESET], ic[_GATE_RESET_X], abs(fo[_XO1, i]) <= c[_MAXH] + 3.0 * math.sqrt(pp[3]))
             if reloc0 or reloc1:
                 yp[i, 0], yp[i, 1], Yp[i, 0, 0], Yp[i, 0, 1], Yp[i, 1, 0], Yp[i, 1, 1] = _widened(
                     pp, nu0, nu1, reloc0, reloc1, fo[_XO0, i], fo[_XO1, i])

@@ -529,7 +529,7 @@ class Estimator:
             "front_spread": st.front_spread, "track_width": robot.track_width, "wheel_noise": om.wheel_noise,
             "q_tick": 2 * math.pi * robot.wheel_radius / om.ticks_per_rev / math.sqrt(12.0),
             "radius_error": om.radius_error, "track_error": om.track_error, "floor_x": st.process_floor[0],
-            "floor_phi": st.process_floor[1], "product_lo": self.fuzzy.product_range[0],
+            "floor_phi": st.process_floor[1], "product_lo": self.fuzzy.product_range[0], "max_heading": st.max_heading,
             "product_hi": self.fuzzy.product_range[1], "diff_lo": self.fuzzy.diff_range[0],
             "diff_hi": self.fuzzy.diff_range[1],
         }
@@ -783,6 +783,11 @@ class Estimator:
                     reloc[:, k] = rejected[:, k] & (self._rejects[:, k] >= lim)
             # the heading relocalises x_tilde with it when both disagree (a new wall)
             reloc[:, 0] |= reloc[:, 1] & rejected[:, 0]
+            # ... but only where the sonar can measure the corridor at all: a robot the odometry puts (beyond
+            # 3 sigma) past the pairs' heading range (max_heading) has its pairs on another surface, not the
+            # corridor's walls (turned on the spot before a cabinet, the right pair on its face gave phi ~ 0 at a
+            # true 93 deg, and the relocalised robot turned on into the cabinet)
+            reloc &= (np.abs(x_odo[:, 1]) <= st.max_heading + 3.0 * np.sqrt(P_pred[:, 1, 1]))[:, None]
             if np.any(reloc):
                 widen = np.zeros((n, 2, 2))
                 widen[:, 0, 0] = np.where(reloc[:, 0], nu[:, 0] ** 2, 0.0)

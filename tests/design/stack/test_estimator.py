@@ -159,6 +159,24 @@ def test_junction_switch(pioneer, left, right, branch, turn):
 
 
 @pytest.mark.parametrize("backend", ["compiled", "reference"])
+@pytest.mark.parametrize("heading,relocalises", [(1.5, False), (0.6, True)])
+def test_no_relocalisation_beyond_the_pairs_heading_range(pioneer, backend, heading, relocalises):
+    """Persistently rejected fixes relocalise the heading only where the pairs can measure it: a robot the odometry
+    confidently puts at 86 deg to the corridor has its pairs on another surface (a cabinet's face gave phi ~ 0)."""
+    est = Estimator(pioneer, settings=EstimatorSettings(backend=backend))
+    est.reset(1)
+    for k in range(30):
+        est.step(_obs(_corridor(pioneer, 0.0), k))
+    est.filter.y = np.einsum("nij,nj->ni", est.filter.Y, np.array([[0.0, heading]]))
+    moved = False
+    for k in range(30, 50):
+        e = est.step(_obs(_corridor(pioneer, 0.0), k))
+        moved |= bool(e.relocalised[0, 1])
+    assert moved == relocalises
+    assert (abs(est.x[0, 1]) < 0.1) == relocalises
+
+
+@pytest.mark.parametrize("backend", ["compiled", "reference"])
 def test_after_a_junction_a_lone_pair_does_not_reacquire(pioneer, backend):
     """After a junction switch the sonar is re-acquired on a two-sided fix only: a lone pair can still see the old
     corridor's wall or its end at a slant (a T-junction taken early with a sonar fault: the first, ungated fix set
