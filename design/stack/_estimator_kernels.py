@@ -617,7 +617,7 @@ def _stage_lost(dt, follow, turn, lost, bo):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _stage_switch_corner(r, yo, Yo, follow, turn, lost, ended, await_, rejects, locked, ic, c, S, B,
+def _stage_switch_corner(yo, Yo, follow, turn, lost, ended, await_, rejects, locked, ic, c, S, B,
                          bo):  # pragma: no cover - compiled
     """Wall modes: the corner switch (``Estimator._switch_corner``), after :func:`_stage_ends`."""
     cc = (c[_DWALL], c[_CORNER_REACH], c[_CORNER_FALLBACK], c[_WALL_LOST], c[_FIRE_PERIOD], c[_CORNER_X_STD],
@@ -762,7 +762,7 @@ def estimator_step(r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P,
     _stage_ends(r, fresh, eidx, track, width, gone, broke, ended, ic, c, bo)
     if mode != _CORRIDOR:
         if switches:
-            _stage_switch_corner(r, yo, Yo, follow, turn, lost, ended, await_, rejects, locked, ic, c, S, B, bo)
+            _stage_switch_corner(yo, Yo, follow, turn, lost, ended, await_, rejects, locked, ic, c, S, B, bo)
     elif switches and ic[_BRANCH] != 2:
         _stage_junction(r, idx, yo, Yo, width, open_l, open_r, ended, diag, diag_sgn, diag_y, diag_sin, await_, turn,
                         rejects, locked, ic, c, S, B, bo)

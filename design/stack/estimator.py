@@ -126,7 +126,8 @@ class EstimatorSettings:
         side open is a corner or junction: the robot switches to the branch.
     reacquire_heading : float, rad
         After a junction or corner switch the sonar is ignored until ``|phi|`` is below this
-        (default 30 deg: the old walls are still in view while the robot turns).
+        (default 30 deg: the old walls are still in view while the robot turns); after a corridor junction
+        also until both side pairs see a wall.
     width : float, m
         The corridor width assumed before the first two-sided fix (default 1.40 m, the paper's).
     branch : {"right", "left", "straight"}
@@ -316,6 +317,9 @@ class Estimator:
         self._reuse = float(max(1.0, math.ceil(robot.sonar.fire_period / robot.dt - 1e-9)))
         heading = np.angle(np.exp(1j * robot.sonar.poses[:, 2]))
         self._front = np.flatnonzero(np.abs(heading) <= st.front_half_angle)
+        # the diagonal front transducers per side (heading 20-70 deg), for the junction's wall-runs-on test
+        self._diag = {side: np.flatnonzero((sgn * heading > math.radians(20.0)) & (sgn * heading < math.radians(70.0)))
+                      for side, sgn in (("left", 1.0), ("right", -1.0))}
         self.corner_switch = bool(st.corner_switch) and self._front.size > 0
         self._confirm = int(self._reuse)
         self.filter = DecentralizedInformationFilter(2)
@@ -561,14 +565,10 @@ class Estimator:
             g = self._geoms.get(side, self.geometry if self.mode is Mode.CORRIDOR else None)
             if g is not None and side in g.index:
                 eidx[2 * k], eidx[2 * k + 1], track[k] = g.index[side][0], g.index[side][-1], 1
-        beta = ring.poses[:, 2]
-        rows: list[tuple[int, float]] = []
-        for sgn in (1.0, -1.0):
-            sel = np.flatnonzero((sgn * beta > math.radians(20.0)) & (sgn * beta < math.radians(70.0)))
-            rows += [(int(i), sgn) for i in sel]
-        diag = np.array([i for i, _ in rows], dtype=np.int64)
-        return (eidx, track, diag, np.array([sg for _, sg in rows], dtype=float),
-                np.ascontiguousarray(ring.poses[diag, 1], dtype=float), np.sin(beta[diag]))
+        diag = np.concatenate([self._diag["left"], self._diag["right"]]).astype(np.int64)
+        sgn = np.concatenate([np.ones(len(self._diag["left"])), -np.ones(len(self._diag["right"]))])
+        return (eidx, track, diag, sgn, np.ascontiguousarray(ring.poses[diag, 1], dtype=float),
+                np.sin(ring.poses[diag, 2]))
 
     def _step_reference(self, r: np.ndarray, fresh: np.ndarray, wheels: np.ndarray, dt: float) -> Estimate:
         """:meth:`step` in numpy: the compiled kernel's oracle (and the path of rings without side pairs)."""
@@ -925,7 +925,7 @@ class Estimator:
         ring = self.robot.sonar
         beta = ring.poses[:, 2]
         sgn = 1.0 if side == "left" else -1.0
-        idx = np.flatnonzero((sgn * beta > math.radians(20.0)) & (sgn * beta < math.radians(70.0)))
+        idx = self._diag[side]
         if idx.size == 0:
             return np.zeros(self.n, dtype=bool)
         rd = r[:, idx]
@@ -942,8 +942,8 @@ class Estimator:
         within half the sonar's validity angle, is a corner: the robot
         switches to the open side; both open, to ``settings.branch``. The new corridor is taken
         perpendicular with the width measured so far: ``x_tilde = turn (d_front - W/2)``,
-        ``phi -= turn 90 deg``; the sonar is ignored until ``|phi| < reacquire_heading``, then the
-        first fix is accepted without the gate (re-acquisition).
+        ``phi -= turn 90 deg``; the sonar is ignored until ``|phi| < reacquire_heading`` and both side
+        pairs see a wall (:meth:`_valid`), then the first fix is accepted without the gate (re-acquisition).
 
         An open side counts where its wall was seen to end (:meth:`_track_wall_ends`) or the other side's
         pair sees its wall; with both pairs blind (a side-sonar fault: no echo reads as free space), where no
