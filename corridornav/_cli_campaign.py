@@ -110,7 +110,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         check_output_dir_path(args.out, "campaign --out", force=args.force)
     robot, gains, task = load_robot(args.robot), load_gains(args.gains), load_task(args.task)
     check_gain_ranges(gains)
-    maps = {"maps": args.maps} if args.maps else {}
+    maps: dict[str, Any] = {"maps": args.maps} if args.maps else {}
+    if args.variants is not None:
+        maps["variants"] = args.variants
     spec = campaign_spec_for(task, robot, runs=args.runs, seed=args.seed, duration=args.duration, **maps)
     chunk = args.chunk or DEFAULT_CHUNK
     longest = spec.duration or max(load_scenario(m).duration for m in spec.maps)
@@ -164,6 +166,9 @@ def register(sub: Any) -> None:
                    help="comma-separated scenarios (default: paper-corridor, cluttered, l-turn, t-junction, "
                         "paper-wall-following)")
     c.add_argument("--seed", type=count("campaign --seed"), default=0, help="root seed of every draw (default 0)")
+    c.add_argument("--variants", type=count("campaign --variants", 1), default=None, metavar="L",
+                   help="obstacle layouts per map with obstacles, drawn once per seed; the runs are dealt to them "
+                        "in turn (default 10)")
     c.add_argument("--duration", type=positive("campaign --duration"), default=None, metavar="S",
                    help="override every map's duration, s (default: each map's)")
     c.add_argument("--scheduler", type=scheduler_address, default=None, metavar="tcp://HOST:PORT",

@@ -34,6 +34,9 @@ def test_claim_fails_on_too_few_runs_and_holds_at_a_loose_target(tmp_path, capsy
     assert data["claim"]["method"] == "statistical" and ev["runs"] == 4 and ev["failures"] == 0
     assert ev["upper_bound"] == pytest.approx(1 - 0.05 ** 0.25) and data["partial"] is False
     assert json.loads((out / "failures.json").read_text()) == []
+    # 4 runs dealt to the first 4 of the map's 10 layouts (its one obstacle moved and resized)
+    assert ev["variants_per_map"] == 10 and ev["layouts"] == ["paper-corridor-clear"] + [f"paper-corridor-clear~{k}"
+                                                                                         for k in (1, 2, 3)]
     # 1 - 0.05^(1/4) = 0.527 <= 0.6: holds, exit 0; the rerun into its own directory is accepted
     assert main(["campaign", *SHORT, "--safety-target", "0.6", "--out", str(out)]) == 0
     assert "holds (method statistical)" in capsys.readouterr().out
@@ -46,6 +49,9 @@ def test_failing_runs_are_written_with_their_traces(tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     fails = json.loads((out / "failures.json").read_text())
     assert rc == 1 and data["claim"]["evidence"]["failures"] == len(fails) >= 1
+    # 3 runs dealt to the first 3 of paper-corridor's 10 layouts, named in the claim
+    assert data["claim"]["evidence"]["layouts"] == ["paper-corridor", "paper-corridor~1", "paper-corridor~2"]
+    assert "3 runs on 3 obstacle layouts" in data["claim"]["detail"]
     assert all(f["status"] in ("collision", "diverged") and f["phase"] for f in fails)
     first = fails[0]
     trace = np.load(out / "failures" / f"run-{first['index']:06d}.npz")
@@ -71,7 +77,7 @@ def test_interrupt_writes_the_partial_result(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(_cli_campaign, "_progress", interrupting)
     out = tmp_path / "p"
     rc = main(["campaign", "--maps", "paper-corridor-clear", "--duration", "3", "--runs", "6", "--chunk", "2",
-               "--out", str(out)])
+               "--variants", "1", "--out", str(out)])
     cap = capsys.readouterr()
     assert rc == _cli_campaign.EXIT_INTERRUPTED == 130
     assert cap.out.startswith("PARTIAL (interrupted after 4 of 6 runs)") and "N = 4" in cap.out
@@ -85,6 +91,7 @@ def test_interrupt_writes_the_partial_result(tmp_path, capsys, monkeypatch):
     (["--maps", "paper-corridor,atlantis"], r"--maps: unknown map 'atlantis'; expected built-in scenarios"),
     (["--runs", "0"], r"campaign --runs: expected an integer of at least 1"),
     (["--chunk", "-3"], r"campaign --chunk: expected an integer of at least 1"),
+    (["--variants", "0"], r"campaign --variants: expected an integer of at least 1"),
     (["--scheduler", "localhost:8786"], r"--scheduler: expected a Dask scheduler address tcp://HOST:PORT"),
     (["--scheduler", "tcp://127.0.0.1:70000"], r"--scheduler: expected a Dask scheduler address"),
     (["--safety-target", "1.5"], r"campaign --safety-target: expected a probability in \(0, 1\)"),

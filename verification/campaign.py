@@ -24,7 +24,11 @@ Randomisation (documented bounds, all from one seeded :class:`numpy.random.Gener
   by up to ``ObstacleBounds.along`` along and ``ObstacleBounds.across`` across the reference and scale
   it about its centre by a factor in ``ObstacleBounds.scale``; a layout that leaves no free gap of
   ``2 r + ObstacleBounds.min_gap_margin`` beside an obstacle (``r``: footprint radius) or that comes
-  within ``ObstacleBounds.start_keepout`` of the start is drawn again.
+  within ``ObstacleBounds.start_keepout`` of the start is drawn again. A map without obstacles has one
+  layout. The layouts are drawn once per seed and the runs of a map are dealt to them in turn: the
+  runs are independent draws *given* the layouts, so the campaign's bound is on those layouts (10 per
+  map by default: 3, the first default, hid that the ``cluttered`` family defeats every gain set in
+  about a quarter of its layouts; docs/campaign.md).
 * **Faults**: a share ``fault_share`` of the robots lose every side-looking sonar (no echo) for
   ``fault_duration`` s. Of those, a share ``hazard_timed_share`` have the fault timed to overlap a
   hazard: it starts when the robot, at the gain-independent ``nominal_speed``, is ``hazard_lead`` m
@@ -196,7 +200,7 @@ class CampaignSpec:
         Fraction of the faulted robots whose fault is timed to overlap a hazard pass.
     fault_duration : float, s
     variants : int
-        Obstacle layouts per map (layout 0: the built-in one).
+        Obstacle layouts per map with obstacles (layout 0: the built-in one; default 10).
     obstacles : ObstacleBounds
     nominal_speed : float, m/s
         Speed used to time the hazard faults (the task's cruise speed; not the gains', so that
@@ -216,7 +220,7 @@ class CampaignSpec:
     fault_share: float = 0.25
     hazard_timed_share: float = 0.5
     fault_duration: float = 3.0
-    variants: int = 3
+    variants: int = 10
     obstacles: ObstacleBounds = field(default_factory=ObstacleBounds)
     nominal_speed: float = 0.3
     hazard_lead: float = 1.0
@@ -718,9 +722,11 @@ def _hazard_times(sc: Scenario, spec: CampaignSpec) -> list[float]:
 def _draw_map(name: str, map_index: int, n: int, first_index: int, spec: CampaignSpec, robot: RobotProfile) -> _MapDraws:
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, map_index]))
     base = load_scenario(name)
+    # a map without obstacles has one layout (its variants would all be the built-in map)
+    variants = spec.variants if len(base.circles) + len(base.polygons) else 1
     layouts = [base] + [vary_obstacles(base, rng, spec.obstacles, robot.half_width, label=v)
-                        for v in range(1, spec.variants)]
-    layout_of = np.arange(n) % spec.variants
+                        for v in range(1, variants)]
+    layout_of = np.arange(n) % variants
     ex, ep = spec.envelope
     right, left = _lateral_limits(base, robot, spec.start_margin)
     a, b = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)

@@ -96,8 +96,8 @@ def runs_needed(target: float, confidence: float = 0.95) -> int:
     return n
 
 
-_STATEMENT = ("the deployed stack's per-run failure probability on the campaign's maps is at most the task's target "
-              "(one-sided Clopper-Pearson bound)")
+_STATEMENT = ("the deployed stack's per-run failure probability on the campaign's maps and obstacle layouts is at most "
+              "the task's target (one-sided Clopper-Pearson bound)")
 
 
 def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95, max_listed: int = 20,
@@ -129,15 +129,17 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
     holds = bound <= target
     fails = campaign.failures
     spec = campaign.spec
+    layouts = sorted({r.layout for r in campaign.runs})
+    runs_on = f"{n} runs on {len(layouts)} obstacle layouts"
     if holds:
-        detail = (f"{c} failures in {n} runs: the {100 * confidence:g} % upper bound {bound:.4g} <= target {target:g}.")
+        detail = (f"{c} failures in {runs_on}: the {100 * confidence:g} % upper bound {bound:.4g} <= target {target:g}.")
     elif c == 0:
-        detail = (f"no failure in {n} runs, but {n} runs cannot show {target:g} at {100 * confidence:g} %: the bound is "
+        detail = (f"no failure in {runs_on}, but {n} runs cannot show {target:g} at {100 * confidence:g} %: the bound is "
                   f"{bound:.4g}; run at least {need} ({rerun.format(n=need)}).")
     else:
         where = "; ".join(f"{r.map} seed {r.seed} at t = {r.t_end:.1f} s, ({r.position[0]:.2f}, {r.position[1]:.2f}) m, "
                           f"{r.phase}" for r in fails[:3])
-        detail = (f"{c} failures in {n} runs: the {100 * confidence:g} % upper bound {bound:.4g} > target {target:g}. "
+        detail = (f"{c} failures in {runs_on}: the {100 * confidence:g} % upper bound {bound:.4g} > target {target:g}. "
                   f"First: {where}.")
     evidence = {
         "runs": n, "failures": c, "collisions": campaign.n_collisions, "upper_bound": bound, "confidence": confidence,
@@ -147,12 +149,15 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         "failed_runs": [r.to_dict() for r in fails[:max_listed]], "failed_runs_listed": min(len(fails), max_listed),
         "method_detail": "scipy.stats.beta.ppf(confidence, c + 1, N - c)",
         "partial": bool(getattr(campaign, "partial", False)), "runs_planned": spec.runs,
+        "layouts": layouts, "variants_per_map": spec.variants,
     }
     if evidence["partial"]:
         detail = f"partial campaign (interrupted: {n} of {spec.runs} planned runs ran; N is what ran). " + detail
     return Claim(id=SAFETY_CLAIM_ID, statement=_STATEMENT, holds=holds, margin=target - bound, method="statistical",
                  detail=detail, assumptions=("runs are independent draws of the campaign's distribution (maps, starts, "
-                                             "faults, noise)", "the simulator's sonar, odometry and plant models"),
+                                             "faults, noise) given its obstacle layouts (CampaignSpec.variants per map, "
+                                             "drawn once per seed): the bound is on those layouts, not on a fresh one",
+                                             "the simulator's sonar, odometry and plant models"),
                  evidence=evidence)
 
 

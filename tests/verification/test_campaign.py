@@ -178,3 +178,17 @@ def test_narrowest_corner_of_the_campaign_maps():
     assert narrowest_corner(campaign_spec_for(task, ROBOT, runs=1)) == pytest.approx(2 * wall.d_wall)
     assert narrowest_corner(CampaignSpec(runs=1, maps=("l-turn",))) == pytest.approx(load_scenario("l-turn").width)
     assert narrowest_corner(CampaignSpec(runs=1, maps=("paper-corridor",))) is None  # a straight corridor has none
+
+
+def test_layouts_per_map_follow_variants_and_obstacle_free_maps_have_one():
+    from corridornav.verification.campaign import campaign_chunks
+
+    spec = CampaignSpec(maps=("cluttered", "l-turn"), runs=24, seed=2, variants=4, duration=5.0)
+    names = [c.layout.name for c in campaign_chunks([load_gains("paper")], ROBOT, spec)]
+    assert sorted(set(names)) == ["cluttered", "cluttered~1", "cluttered~2", "cluttered~3", "l-turn"]
+    assert names.count("l-turn") == 1  # one layout, one chunk (not 4 chunks of the same map)
+    # the runs of a map with obstacles are dealt to its layouts in turn: 12 runs, 3 per layout
+    per = {n: sum(len(c.index) for c in campaign_chunks([load_gains("paper")], ROBOT, spec) if c.layout.name == n)
+           for n in set(names)}
+    assert per == {"cluttered": 3, "cluttered~1": 3, "cluttered~2": 3, "cluttered~3": 3, "l-turn": 12}
+    assert CampaignSpec().variants == 10

@@ -185,7 +185,8 @@ def test_run_campaigns_stop_gives_a_partial_result_that_is_a_prefix():
     from corridornav import load_robot
 
     robot = load_robot("pioneer-2dx")
-    spec = campaign_spec_for(load_task("paper-corridor"), robot, runs=30, seed=4, maps=("paper-corridor", "l-turn"))
+    spec = campaign_spec_for(load_task("paper-corridor"), robot, runs=30, seed=4, maps=("paper-corridor", "l-turn"),
+                             variants=3)  # 5 runs per layout: chunks of 5
     g = load_gains("paper")
     [full] = run_campaigns([g], robot, spec, chunk=5)
     [part] = run_campaigns([g], robot, spec, chunk=5, stop=lambda records: len(records) >= 10)
