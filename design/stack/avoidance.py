@@ -55,12 +55,21 @@ from corridornav.analysis.law import avoidance_turn_rate
 
 from ..robot import SonarRing
 
-__all__ = ["POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSelector", "force_magnitude", "free_gaps", "impedance_step",
-           "swing_hits"]
+__all__ = ["BACKENDS", "POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSelector", "force_magnitude", "free_gaps",
+           "impedance_step", "swing_hits"]
 
 #: ``free-space``: side by the wider clear gap, obstacle remembered until passed (default);
 #: ``legacy``: side latched from ``sign(f_r)`` of the first echo, no memory (the first build's).
 POLICIES = ("free-space", "legacy")
+#: How :meth:`Avoidance.step` runs: numba stages over the robots, or the numpy reference (their oracle).
+BACKENDS = ("compiled", "reference")
+
+
+def _avoidance_kernels() -> Any:
+    """The compiled period (imported on first use: numba loads only when an avoidance runs compiled)."""
+    from . import _avoidance_kernels as k
+
+    return k
 
 
 def force_magnitude(d: np.ndarray, gains: GainSet) -> np.ndarray:
@@ -176,6 +185,11 @@ class AvoidanceSettings:
         drives at the speed along the rotated target, ``max(u_d - k |x_tilde|, 0) cos(psi)``,
         instead of eq. (9)'s ``u`` (which carries ``cos(phi)``, zero once an obstacle has turned the
         robot 90 deg from the corridor). Default False (measured: docs/controller.md).
+    backend : {"compiled", "reference"}
+        ``"compiled"`` (default): :meth:`Avoidance.step` runs as numba stages over the robots
+        (:mod:`._avoidance_kernels`); ``"reference"``: the numpy implementation below, the kernels' oracle (the two
+        agree to the last bit, ``tests/design/stack/test_avoidance_kernel.py``; docs/controller.md, "The compiled
+        period"). Input the kernels do not take (other dtypes or shapes) runs the reference.
     """
 
     policy: str = "free-space"
@@ -201,10 +215,13 @@ class AvoidanceSettings:
     contact_angle_margin: float = math.radians(5.0)
     keep_near: bool = True
     target_speed: bool = False
+    backend: str = "compiled"
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ValueError(f"AvoidanceSettings.policy: expected one of {', '.join(POLICIES)}, got {self.policy!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"AvoidanceSettings.backend: expected one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.lane is not None and not (math.isfinite(self.lane) and self.lane > 0):
             raise ValueError(f"Avoidance.lane: expected a positive half-width in m, got {self.lane!r}")
         if not (0 < self.sector <= math.pi):
@@ -341,6 +358,32 @@ def swing_hits(px: np.ndarray, py: np.ndarray, surf: np.ndarray, theta: np.ndarr
     return hit_l, hit_r
 
 
+_EMPTY = np.zeros(0)
+_EMPTY2 = np.zeros((0, 2))
+_NO_WITNESS = np.zeros((0, 0), dtype=bool)
+
+
+def _vector(v: Any, n: int, broadcast: bool = False) -> np.ndarray | None:
+    """``v`` as a contiguous float64 array of shape (n,) (broadcast from a scalar where allowed), None for None or
+    another shape (the compiled step then defers to the reference, which raises what it raises)."""
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float)
+    if a.shape != (n,):
+        if not broadcast:
+            return None
+        a = np.broadcast_to(a, (n,))
+    return np.ascontiguousarray(a)
+
+
+def _or_empty(a: np.ndarray | None) -> np.ndarray:
+    return _EMPTY if a is None else a
+
+
+def _or_empty2(a: np.ndarray | None) -> np.ndarray:
+    return _EMPTY2 if a is None else a
+
+
 def _move_points(px: np.ndarray, py: np.ndarray, u: np.ndarray, w: np.ndarray,
                  dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Points fixed in the world, seen from the robot frame after it moved by ``(u, w)`` for ``dt`` (exact arc)."""
@@ -431,6 +474,9 @@ class Avoidance:
         self.rear = float(np.max(radius)) if rear is None else float(rear)
         self.front = float(np.max(ring.poses[:, 0])) if front is None else float(front)
         self.half_width = self._lane - float(st.lane_margin) if half_width is None else float(half_width)
+        #: What runs :meth:`step`: ``"compiled"`` (numba stages, :mod:`._avoidance_kernels`) or ``"reference"``.
+        self.backend = st.backend
+        self._kernel_args = self._kernel_constants() if self.backend == "compiled" else ()
         self.reset(0)
 
     def reset(self, n: int) -> None:
@@ -446,6 +492,40 @@ class Avoidance:
         self._age = np.zeros((n, m))
         self._mlo = np.zeros((n, m))  # lateral extent of a remembered point below / above its my
         self._mhi = np.zeros((n, m))
+        if self.backend == "compiled":  # the kernels' per-robot scratch, allocated once per batch
+            self._scratch = (np.zeros((6, n, m)), np.zeros((4, n, m), dtype=bool), np.zeros((2, n)),
+                             np.zeros((6, n), dtype=bool), np.zeros((4, n, 2 * m)), np.zeros((3, n, 2 * m), dtype=bool),
+                             np.zeros(n * m), np.zeros(n * m))
+
+    def _kernel_constants(self) -> tuple[np.ndarray, ...]:
+        """The constant arguments of the compiled step (:data:`._avoidance_kernels.FLOAT_CONSTANTS`, the ring's tables)."""
+        k = _avoidance_kernels()
+        g, st, ring = self.gains, self.settings, self.ring
+        values = {
+            "d_min": g.d_min, "d_max": g.d_max, "a": g.a, "b": g.b, "K": g.K, "k_psi": g.k_psi, "gamma": g.gamma,
+            "range_max": ring.range_max, "validity": ring.validity_angle, "lane": self._lane,
+            "same_target": st.same_target, "memory_range": st.memory_range, "memory_time": st.memory_time,
+            "pass_margin": st.pass_margin, "rear": self.rear, "front": self.front, "half_width": self.half_width,
+            "radius": self._radius, "gap_ahead": st.gap_ahead, "gap_hysteresis": st.gap_hysteresis, "tie": self.tie,
+            "flip": self.flip, "relatch_a": self.relatch * g.a, "decide_ak": st.decide * g.a / g.K,
+            "relatch_ak": st.relatch * g.a / g.K, "stuck_time": st.stuck_time,
+            "swing_margin": float(st.swing_margin) if st.swing_margin is not None else 0.0,
+            "stop_range": st.stop_range,
+            "slow_span": st.slow_range - st.stop_range if st.slow_range is not None else 1.0,
+            "corner": math.hypot(self.front, self.half_width), "reach_tan": math.tan(min(g.a / g.K, 1.5)),
+            "contact_depth": float(st.contact_depth) if st.contact_depth is not None else 0.0,
+            "contact_lateral": st.contact_lateral,
+        }
+        ints = {"legacy": int(st.policy == "legacy"), "keep_near": int(st.keep_near), "swing": int(st.swing_margin is not None),
+                "slow": int(st.slow_range is not None), "samples": 12}
+        c = np.array([float(values[name]) for name in k.FLOAT_CONSTANTS])
+        ic = np.array([int(ints[name]) for name in k.INT_CONSTANTS], dtype=np.int64)
+        beta = ring.poses[:, 2]
+        fwd = np.abs(np.angle(np.exp(1j * beta))) < self.selector.sector
+        tab = np.ascontiguousarray(np.stack([ring.poses[:, 0], ring.poses[:, 1], beta, self._cos, self._sin,
+                                             fwd.astype(float)]), dtype=float)
+        nbi = np.ascontiguousarray(np.stack([self._nb, self._nb_has, self._nb_up]), dtype=np.int64)
+        return c, ic, tab, nbi, np.ascontiguousarray(self._nb_bearing, dtype=float)
 
     def _echo_points(self, ranges: np.ndarray) -> tuple[np.ndarray, ...]:
         """Echo points (robot frame), which readings had an echo, and each point's lateral extent, (N, n_sonar).
@@ -504,6 +584,60 @@ class Avoidance:
              motion: tuple[np.ndarray, np.ndarray] | None = None, force: np.ndarray | None = None,
              bounds: np.ndarray | None = None, heading: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """One period: readings in, ``psi`` and ``omega_p`` out (plus ``x_a``, ``f_t``, ``f_r``, ``obstacle``, ...).
+
+        Runs the numba stages (``settings.backend = "compiled"``, :mod:`._avoidance_kernels`) or the numpy
+        reference (:meth:`_step_reference`, whose documentation lists the parameters); both give the same numbers.
+        The compiled backend returns rows of two per-period buffers (new arrays every period, but copy a field
+        before writing into it).
+        """
+        if self.backend == "compiled":
+            out = self._step_compiled(ranges, x_tilde, dt, prefer, motion, force, bounds, heading)
+            if out is not None:
+                return out
+        return self._step_reference(ranges, x_tilde, dt, prefer, motion, force, bounds, heading)
+
+    def _step_compiled(self, ranges: Any, x_tilde: Any, dt: float, prefer: Any, motion: Any, force: Any, bounds: Any,
+                       heading: Any) -> dict[str, np.ndarray] | None:
+        """:meth:`step` as the numba stages over the robots; None for input they do not take (the reference runs)."""
+        n, m = self.x_a.shape[0], self.ring.n
+        r = ranges
+        if not (type(r) is np.ndarray and r.dtype == np.float64 and r.shape == (n, m) and self._scratch[2].shape[1] == n):
+            return None
+        x = _vector(x_tilde, n)
+        p, f = _vector(prefer, n, broadcast=True), _vector(force, n, broadcast=True)
+        u_m, w_m = (None, None) if motion is None else (_vector(motion[0], n), _vector(motion[1], n))
+        b = None if bounds is None else np.ascontiguousarray(bounds, dtype=float)
+        if x is None or (motion is not None and (u_m is None or w_m is None)) or (b is not None and b.shape != (n, 2)):
+            return None
+        st, g, k = self.settings, self.gains, _avoidance_kernels()
+        contact = st.contact_depth is not None and bounds is not None and heading is not None
+        witness = self._witness(heading) if contact else _NO_WITNESS
+        c, ic, tab, nbi, nbb = self._kernel_args
+        sm, bm, sn, bn, pf, pb, push_x, push_y = self._scratch
+        dt = float(dt)
+        r = np.ascontiguousarray(r)
+        fo, bo, n_push = k.avoidance_begin(
+            r, x, _or_empty(p), p is not None, dt, _or_empty(u_m), _or_empty(w_m), motion is not None, c, ic, tab, nbi,
+            nbb, sm, bm, sn, bn, self.x_a, self.side, self._mx, self._my, self._mem, self._age, self._mlo, self._mhi,
+            push_x, push_y)
+        # the bearings of the remembered points that push: numpy's arctan2, as the reference (module docstring)
+        push_b = np.arctan2(push_y[:n_push], push_x[:n_push]) if n_push else _EMPTY
+        k.avoidance_end(dt, math.exp(-g.K * dt / g.B), c, ic, tab, sm, bm, sn, bn, bn, self.x_a, self.side, self._stuck,
+                        self._committed, self._mx, self._my, self._mem, self._mlo, self._mhi, push_b, fo, bo, pf, pb,
+                        _or_empty2(b), b is not None, witness, contact, _or_empty(f), f is not None)
+        return {"psi": fo[0], "omega_p": fo[1], "x_a": fo[2], "f_t": fo[3], "f_r": fo[4], "obstacle": bo[0],
+                "remembered": bo[1], "gap_left": fo[5], "gap_right": fo[6], "speed": fo[7], "swing_refused": bo[2]}
+
+    def _witness(self, heading: Any) -> np.ndarray:
+        """The wall-contact test's witnesses (``_forces_and_gaps``), shape (N, n_sonar), bool, in numpy."""
+        beam = self.ring.poses[None, :, 2] + np.asarray(heading, dtype=float)[:, None]
+        incidence = np.abs(np.angle(np.exp(1j * (np.abs(np.angle(np.exp(1j * beam))) - np.pi / 2))))
+        return np.ascontiguousarray(incidence > self.ring.validity_angle + self.settings.contact_angle_margin)
+
+    def _step_reference(self, ranges: np.ndarray, x_tilde: np.ndarray, dt: float, prefer: float | np.ndarray | None = None,
+                        motion: tuple[np.ndarray, np.ndarray] | None = None, force: np.ndarray | None = None,
+                        bounds: np.ndarray | None = None, heading: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The numpy reference of :meth:`step` (the compiled stages' oracle): ``psi``, ``omega_p``, ``x_a``, ``f_t``, ...
 
         Parameters
         ----------

@@ -1,0 +1,232 @@
+"""The compiled period of the avoidance (design/stack/_avoidance_kernels.py) equals its numpy reference.
+
+``AvoidanceSettings(backend="reference")`` runs the numpy implementation (the oracle), ``"compiled"`` (the default)
+the numba stages. Three checks, each able to fail:
+
+- random scenes: both avoidances step on the same readings, estimates, motions, imposed sides and wall bounds (both
+  policies, every option of the free-space policy) and every output and every piece of internal state (``x_a``, the
+  side, the memory, its ages and extents, the stuck timer, the commitment) agree to 1e-12 each period; the scenes
+  are checked to reach the branches (remembered points that push, refused flips, the governor, commitments, side
+  flips, wall contacts), so a generator that stopped reaching one would fail;
+- any readings (hypothesis): NaN, no echo, below range_min, short and long, both backends agree;
+- whole closed-loop runs of the built-in scenarios with the deployed ``Controller`` (corridor and both wall modes,
+  the physical and the legacy sonar model, the legacy avoidance policy): every ``Command.info`` field of every period
+  and every recorded trace agree to 1e-12 (on this machine bit for bit).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from corridornav.design import load_robot
+from corridornav.design.stack.avoidance import Avoidance, AvoidanceSettings
+from corridornav.design.stack.controller import Controller
+from corridornav.sim import simulate
+from corridornav.sim.runner import SimOptions
+from corridornav.sim.sonar import SonarOptions
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from corridornav import load_gains
+
+TOL = {"rtol": 1e-12, "atol": 1e-12}
+STATE = ("x_a", "side", "_stuck", "_committed", "_mx", "_my", "_mem", "_age", "_mlo", "_mhi")
+GAINS = load_gains("paper")
+
+
+def _same(a, b, what):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape, what
+    if a.dtype.kind == "f":
+        np.testing.assert_allclose(a, b, err_msg=what, equal_nan=True, **TOL)
+    else:
+        np.testing.assert_array_equal(a, b, err_msg=what)
+
+
+def _pair(robot, **kw):
+    """A reference and a compiled avoidance with the Controller's geometry (lane, footprint)."""
+    fp = np.asarray(robot.footprint)
+    out = []
+    for backend in ("reference", "compiled"):
+        s = AvoidanceSettings(backend=backend, lane=robot.half_width + 0.10, **kw)
+        out.append(Avoidance(GAINS, robot.sonar, settings=s, rear=float(-fp[:, 0].min()), front=float(fp[:, 0].max()),
+                             half_width=float(robot.half_width)))
+    assert [a.backend for a in out] == ["reference", "compiled"]
+    return out
+
+
+def _scene(ring, rng, n, obstacle):
+    """Readings of N robots: walls beside them, an obstacle ahead ``obstacle`` (N, 2) = (distance, lateral), clutter.
+
+    The obstacle is seen by the transducers whose axis passes within 0.2 m of it (some lose it, as a specular target
+    does); surfaces beside the body (pillars being passed) come and go.
+    """
+    sx, sy, beta = ring.poses.T
+    r = np.full((n, ring.n), ring.range_max)
+    side = np.abs(np.abs(beta) - math.pi / 2) < math.radians(30)
+    wall = rng.uniform(0.3, 0.9, (n, 1))
+    r = np.where(side[None, :], wall + rng.normal(0.0, 0.02, (n, ring.n)), r)
+    ox, oy = obstacle[:, :1], obstacle[:, 1:]
+    along = (ox - sx) * np.cos(beta) + (oy - sy) * np.sin(beta)
+    off = np.abs(-(ox - sx) * np.sin(beta) + (oy - sy) * np.cos(beta))
+    hit = (along > 0) & (off < 0.2) & (rng.random(r.shape) < 0.8)
+    r = np.where(hit, np.minimum(r, along - 0.1 + rng.normal(0.0, 0.01, r.shape)), r)
+    beside = rng.random((n, ring.n)) < 0.05
+    r = np.where(beside, rng.uniform(0.1, 0.8, r.shape), r)
+    r = np.where(rng.random(r.shape) < 0.03, rng.uniform(0.0, 3.0, r.shape), r)
+    r = np.where(rng.random(r.shape) < 0.02, np.nan, r)
+    return np.clip(r, 0.0, ring.range_max)
+
+
+CASES = {
+    "free-space": ({}, ("remembered", "refused", "slowed", "committed", "flipped", "pushed")),
+    "free-space-contact": ({"contact_depth": 0.2}, ("remembered", "contact")),
+    "free-space-no-options": ({"swing_margin": None, "slow_range": None, "keep_near": False, "memory_time": 0.5},
+                              ("remembered", "flipped")),
+    "legacy": ({"policy": "legacy"}, ("flipped",)),
+}
+
+
+def _step_both(avs, rng, k, n, obstacle, ring, variant):
+    r = _scene(ring, rng, n, obstacle)
+    x = rng.uniform(-0.3, 0.3, n)
+    x[rng.random(n) < 0.1] = 0.0
+    motion = (rng.uniform(0.0, 0.4, n), np.where(rng.random(n) < 0.1, 0.0, rng.uniform(-1.0, 1.0, n)))
+    force = np.where(rng.random(n) < 0.1, rng.choice([-1.0, 1.0], n), 0.0)
+    kw = {"prefer": None, "motion": motion, "force": force, "bounds": rng.uniform(0.2, 1.0, (n, 2)), "heading": x}
+    if variant == 1:  # the wall modes' call: a tie-break side, no bounds
+        kw.update(prefer=np.sign(force), bounds=None, heading=None)
+    elif variant == 2:  # a bare call: no motion, a scalar preference
+        kw = {"prefer": 1.0}
+    outs = [av.step(r, x, 0.1, **kw) for av in avs]
+    for key in outs[0]:
+        _same(outs[0][key], outs[1][key], f"period {k}: {key}")
+    for name in STATE:
+        _same(getattr(avs[0], name), getattr(avs[1], name), f"period {k}: {name}")
+    return outs[0], r, x, kw
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_compiled_avoidance_equals_reference_on_random_scenes(pioneer, case):
+    kw, expect = CASES[case]
+    avs = _pair(pioneer, **kw)
+    rng = np.random.default_rng(sum(map(ord, case)))
+    n, steps = 40, 120
+    for av in avs:
+        av.reset(n)
+    obstacle = np.column_stack([rng.uniform(0.3, 2.5, n), rng.uniform(-0.4, 0.4, n)])
+    seen = dict.fromkeys(("remembered", "refused", "slowed", "committed", "flipped", "pushed", "contact"), 0)
+    side = np.zeros(n)
+    # the gaps do not depend on the side taken: a reference without the contact test shows where it closes a gap
+    plain = _pair(pioneer, **{**kw, "contact_depth": None})[0]
+    plain.reset(n)
+    for k in range(steps):
+        # obstacles approach and are passed, new ones appear
+        obstacle[:, 0] -= 0.03
+        new = (obstacle[:, 0] < -0.5) | (rng.random(n) < 0.01)
+        obstacle[new] = np.column_stack([rng.uniform(0.5, 2.5, n), rng.uniform(-0.4, 0.4, n)])[new]
+        out, r, x, call = _step_both(avs, rng, k, n, obstacle, pioneer.sonar,
+                                     variant=k % 3 if case != "free-space-contact" else 0)
+        gaps = plain.step(r, x, 0.1, **call)
+        ref = avs[0]
+        seen["remembered"] += int(out["remembered"].sum())
+        seen["refused"] += int(out["swing_refused"].sum())
+        seen["slowed"] += int((out["speed"] < 1.0).sum())
+        seen["committed"] += int(ref._committed.sum())
+        seen["flipped"] += int(((side != 0) & (ref.side == -side)).sum())
+        seen["pushed"] += int((out["remembered"] & (out["f_t"] > 0) & ~out["obstacle"]).sum())
+        seen["contact"] += int(((out["gap_left"] != gaps["gap_left"]) | (out["gap_right"] != gaps["gap_right"])).sum())
+        side = ref.side.copy()
+    for event in expect:
+        assert seen[event] > 0, f"{case}: no {event} in {steps} periods of {n} robots ({seen})"
+
+
+_READING = st.one_of(st.floats(0.0, 6.0), st.just(float("nan")), st.just(5.0), st.just(0.3), st.just(0.6))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(_READING, min_size=16, max_size=16), min_size=1, max_size=5), st.floats(-0.5, 0.5),
+       st.floats(0.0, 0.5), st.floats(-2.0, 2.0), st.sampled_from([-1.0, 0.0, 1.0]), st.sampled_from(["free-space", "legacy"]))
+def test_any_readings_give_the_same_avoidance(rows, x_tilde, u, w, force, policy):
+    """Whatever the readings, both backends give the same outputs and state."""
+    robot = load_robot("pioneer-2dx")
+    avs = _pair(robot, policy=policy)
+    for av in avs:
+        av.reset(1)
+    for k, row in enumerate(rows):
+        r = np.minimum(np.array([row]), robot.sonar.range_max)
+        kw = {"motion": (np.array([u]), np.array([w])), "force": np.array([force]), "bounds": np.array([[0.7, 0.7]]),
+              "heading": np.array([0.1])}
+        a, b = (av.step(r, np.array([x_tilde]), 0.1, **kw) for av in avs)
+        for key in a:
+            _same(a[key], b[key], f"period {k}: {key}")
+        for name in STATE:
+            _same(getattr(avs[0], name), getattr(avs[1], name), f"period {k}: {name}")
+
+
+def test_input_the_kernels_do_not_take_runs_the_reference(pioneer):
+    """Lists, float32 readings and a batch of another size than the reset's run the numpy code (same results)."""
+    avs = _pair(pioneer)
+    for av in avs:
+        av.reset(2)
+    r = np.full((2, 16), 5.0)
+    r[:, [3, 4]] = 0.6
+    for k, rr in enumerate((r.tolist(), r.astype(np.float32), r)):
+        a, b = (av.step(rr, [0.1, -0.1], 0.1, motion=([0.3, 0.3], [0.0, 0.1])) for av in avs)
+        for key in a:
+            _same(a[key], b[key], f"call {k}: {key}")
+    with pytest.raises(ValueError, match="broadcast"):
+        avs[1].step(r, np.zeros(2), 0.1, prefer=np.ones(3))
+
+
+def test_backend_is_validated():
+    with pytest.raises(ValueError, match=r"AvoidanceSettings\.backend: expected one of compiled, reference, got 'gpu'"):
+        AvoidanceSettings(backend="gpu")
+    assert AvoidanceSettings().backend == "compiled"
+
+
+def _factory(backend, made, policy):
+    def make(gains, robot, sc):
+        ctl = Controller(gains, robot, mode=sc.mode, d_wall=sc.d_wall if sc.mode != "corridor" else None,
+                         branch=sc.branch, record=True, avoidance=AvoidanceSettings(policy=policy, backend=backend))
+        made.append(ctl)
+        return ctl
+    return make
+
+
+RUNS = [("cluttered", 0, "free-space", "physical"), ("cluttered", 3, "free-space", "physical"),
+        ("cluttered", 1, "legacy", "physical"), ("l-turn", 1, "free-space", "physical"),
+        ("t-junction", 2, "free-space", "physical"), ("paper-wall-following", 0, "free-space", "physical"),
+        ("paper-wall-following", 4, "legacy", "physical"), ("wall-left-gaps", 0, "free-space", "physical"),
+        ("paper-wall-following", 1, "free-space", "legacy"), ("cluttered", 2, "free-space", "legacy")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario,seed,policy,sonar", RUNS)
+def test_compiled_avoidance_equals_reference_over_whole_runs(pioneer, scenario, seed, policy, sonar):
+    """Every period's ``Command.info`` and every recorded trace of a closed-loop run agree (the deployed stack)."""
+    runs, made = {}, {}
+    options = SimOptions(sonar=SonarOptions(model=sonar))
+    for backend in ("reference", "compiled"):
+        made[backend] = []
+        runs[backend] = simulate(scenario, pioneer, GAINS, seed=seed, options=options,
+                                 controller=_factory(backend, made[backend], policy))
+    a, b = runs["reference"], runs["compiled"]
+    assert a.status == b.status
+    for name in ("t", "pose", "state", "estimate", "u", "omega", "saturated", "odometry", "ranges", "fresh"):
+        ta, tb = getattr(a, name), getattr(b, name)
+        assert np.asarray(ta).shape == np.asarray(tb).shape, name
+        np.testing.assert_allclose(ta, tb, err_msg=name, equal_nan=True, **TOL)
+    [ca], [cb] = made["reference"], made["compiled"]
+    assert ca.avoid.backend == "reference" and cb.avoid.backend == "compiled"
+    assert len(ca.history) == len(cb.history) > 100
+    active = 0
+    for k, (ha, hb) in enumerate(zip(ca.history, cb.history, strict=True)):
+        assert ha.keys() == hb.keys()
+        for key in ha:
+            _same(ha[key], hb[key], f"period {k}: info[{key!r}]")
+        active += int(np.any(ha["f_t"] > 0))
+    for name in STATE:
+        _same(getattr(ca.avoid, name), getattr(cb.avoid, name), f"end: {name}")
+    if scenario in ("cluttered", "l-turn", "t-junction", "paper-wall-following"):
+        assert active > 0, f"{scenario}: the avoidance never pushed"
