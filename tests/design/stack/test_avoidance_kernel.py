@@ -5,13 +5,15 @@ the numba stages. Three checks, each able to fail:
 
 - random scenes: both avoidances step on the same readings, estimates, motions, imposed sides and wall bounds (both
   policies, every option of the free-space policy) and every output and every piece of internal state (``x_a``, the
-  side, the memory, its ages and extents, the stuck timer, the commitment) agree to 1e-12 each period; the scenes
+  side, the memory, its ages and extents, the stuck timer, the commitment) agree each period; the scenes
   are checked to reach the branches (remembered points that push, refused flips, the governor, commitments, side
   flips, wall contacts), so a generator that stopped reaching one would fail;
 - any readings (hypothesis): NaN, no echo, below range_min, short and long, both backends agree;
 - whole closed-loop runs of the built-in scenarios with the deployed ``Controller`` (corridor and both wall modes,
   the physical and the legacy sonar model, the legacy avoidance policy): every ``Command.info`` field of every period
-  and every recorded trace agree to 1e-12 (on this machine bit for bit).
+  and every recorded trace agree.
+
+Agreement is asserted to the last bit (stricter than 1e-12; see ``_same``).
 """
 
 import math
@@ -29,48 +31,57 @@ from hypothesis import strategies as st
 
 from corridornav import load_gains
 
-TOL = {"rtol": 1e-12, "atol": 1e-12}
 STATE = ("x_a", "side", "_stuck", "_committed", "_mx", "_my", "_mem", "_age", "_mlo", "_mhi")
 GAINS = load_gains("paper")
+#: The random scenes' gains: K != 1 and a/K != 0.5 so that no division or product by a unit hides an order of operations.
+SCENE_GAINS = GAINS.replace(K=1.25, a=0.6, B=0.4)
 
 
 def _same(a, b, what):
+    """Equal to the last bit (NaN equal to NaN): stricter than the 1e-12 asked, and what the kernels are built for
+    (the reference's order of operations, numpy's values where an elementary function differs); a tolerance would
+    let a stage that sums in another order, or takes numba's ``atan2``, pass."""
     a, b = np.asarray(a), np.asarray(b)
-    assert a.shape == b.shape, what
-    if a.dtype.kind == "f":
-        np.testing.assert_allclose(a, b, err_msg=what, equal_nan=True, **TOL)
-    else:
-        np.testing.assert_array_equal(a, b, err_msg=what)
+    assert a.shape == b.shape and a.dtype == b.dtype, what
+    np.testing.assert_array_equal(a, b, err_msg=what)
 
 
-def _pair(robot, **kw):
+def _pair(robot, gains=SCENE_GAINS, **kw):
     """A reference and a compiled avoidance with the Controller's geometry (lane, footprint)."""
     fp = np.asarray(robot.footprint)
     out = []
     for backend in ("reference", "compiled"):
         s = AvoidanceSettings(backend=backend, lane=robot.half_width + 0.10, **kw)
-        out.append(Avoidance(GAINS, robot.sonar, settings=s, rear=float(-fp[:, 0].min()), front=float(fp[:, 0].max()),
+        out.append(Avoidance(gains, robot.sonar, settings=s, rear=float(-fp[:, 0].min()), front=float(fp[:, 0].max()),
                              half_width=float(robot.half_width)))
     assert [a.backend for a in out] == ["reference", "compiled"]
     return out
 
 
-def _scene(ring, rng, n, obstacle):
-    """Readings of N robots: walls beside them, an obstacle ahead ``obstacle`` (N, 2) = (distance, lateral), clutter.
+def _scene(ring, rng, n, obstacle, walls, pillar):
+    """Readings of N robots: walls beside them, an obstacle ahead, clutter.
 
-    The obstacle is seen by the transducers whose axis passes within 0.2 m of it (some lose it, as a specular target
-    does); surfaces beside the body (pillars being passed) come and go.
+    ``obstacle`` (N, 2): its (distance, lateral), m, seen by the transducers whose axis passes within 0.2 m of it
+    (some lose it, as a specular target does); ``walls`` (N, 2): the walls' lateral distances left and right, m;
+    ``pillar`` (N,): the robots whose obstacle is a pillar beside the axis seen by one diagonal pair (the keep-near
+    rule's case: ``walls`` then leave more room on the pillar's far side). Surfaces beside the body come and go.
     """
     sx, sy, beta = ring.poses.T
     r = np.full((n, ring.n), ring.range_max)
     side = np.abs(np.abs(beta) - math.pi / 2) < math.radians(30)
-    wall = rng.uniform(0.3, 0.9, (n, 1))
+    wall = np.where(beta > 0, walls[:, :1], walls[:, 1:]) - np.abs(sy)
     r = np.where(side[None, :], wall + rng.normal(0.0, 0.02, (n, ring.n)), r)
     ox, oy = obstacle[:, :1], obstacle[:, 1:]
     along = (ox - sx) * np.cos(beta) + (oy - sy) * np.sin(beta)
     off = np.abs(-(ox - sx) * np.sin(beta) + (oy - sy) * np.cos(beta))
-    hit = (along > 0) & (off < 0.2) & (rng.random(r.shape) < 0.8)
+    hit = (along > 0) & (off < 0.2) & (rng.random(r.shape) < 0.8) & ~pillar[:, None]
     r = np.where(hit, np.minimum(r, along - 0.1 + rng.normal(0.0, 0.01, r.shape)), r)
+    # the pillar: transducer 5 (-30 deg) or 2 (+30 deg), with its inner neighbour at a similar range half the time
+    j = np.where(oy[:, 0] < 0, 5, 2)
+    rows = np.flatnonzero(pillar)
+    r[rows, j[rows]] = ox[rows, 0]
+    pair = rows[rng.random(rows.size) < 0.5]
+    r[pair, np.where(j[pair] == 5, 4, 3)] = ox[pair, 0] + rng.uniform(-0.1, 0.1, pair.size)
     beside = rng.random((n, ring.n)) < 0.05
     r = np.where(beside, rng.uniform(0.1, 0.8, r.shape), r)
     r = np.where(rng.random(r.shape) < 0.03, rng.uniform(0.0, 3.0, r.shape), r)
@@ -78,22 +89,38 @@ def _scene(ring, rng, n, obstacle):
     return np.clip(r, 0.0, ring.range_max)
 
 
+def _obstacles(rng, n):
+    """New obstacles ahead: (distance, lateral) (N, 2), m, the walls (N, 2), m, and which are pillars (N,)."""
+    pillar = rng.random(n) < 0.3
+    lateral = np.where(pillar, rng.choice([-1.0, 1.0], n) * 0.3, rng.uniform(-0.4, 0.4, n))
+    near, far = rng.uniform(0.4, 1.0, n), rng.uniform(0.8, 2.0, n)
+    walls = np.where(pillar[:, None], np.where(lateral[:, None] < 0, np.column_stack([near, far]),
+                                               np.column_stack([far, near])), rng.uniform(0.3, 0.9, (n, 2)))
+    distance = np.where(pillar, rng.uniform(0.2, 1.0, n), rng.uniform(0.3, 2.5, n))
+    return np.column_stack([distance, lateral]), walls, pillar
+
+
+# settings, the branches the scenes must reach, and a reference without one rule (``plain``: where its gaps or its
+# side differ from the tested one's, that rule acted)
 CASES = {
-    "free-space": ({}, ("remembered", "refused", "slowed", "committed", "flipped", "pushed")),
-    "free-space-contact": ({"contact_depth": 0.2}, ("remembered", "contact")),
+    "free-space": ({}, ("remembered", "refused", "slowed", "committed", "flipped", "pushed", "plain"),
+                   {"keep_near": False}),
+    "free-space-contact": ({"contact_depth": 0.2}, ("remembered", "plain"), {"contact_depth": None}),
     "free-space-no-options": ({"swing_margin": None, "slow_range": None, "keep_near": False, "memory_time": 0.5},
-                              ("remembered", "flipped")),
-    "legacy": ({"policy": "legacy"}, ("flipped",)),
+                              ("remembered", "flipped", "plain"), {"memory_time": 10.0}),
+    "legacy": ({"policy": "legacy"}, ("flipped", "plain"), {"policy": "legacy", "tie": 0.5}),
 }
 
 
-def _step_both(avs, rng, k, n, obstacle, ring, variant):
-    r = _scene(ring, rng, n, obstacle)
+def _step_both(avs, rng, k, n, world, ring, variant):
+    obstacle, walls, pillar = world
+    r = _scene(ring, rng, n, obstacle, walls, pillar)
     x = rng.uniform(-0.3, 0.3, n)
     x[rng.random(n) < 0.1] = 0.0
     motion = (rng.uniform(0.0, 0.4, n), np.where(rng.random(n) < 0.1, 0.0, rng.uniform(-1.0, 1.0, n)))
     force = np.where(rng.random(n) < 0.1, rng.choice([-1.0, 1.0], n), 0.0)
-    kw = {"prefer": None, "motion": motion, "force": force, "bounds": rng.uniform(0.2, 1.0, (n, 2)), "heading": x}
+    kw = {"prefer": None, "motion": motion, "force": force, "heading": x,
+          "bounds": np.where(rng.random((n, 1)) < 0.8, walls + rng.normal(0.0, 0.02, (n, 2)), rng.uniform(0.2, 1.0, (n, 2)))}
     if variant == 1:  # the wall modes' call: a tie-break side, no bounds
         kw.update(prefer=np.sign(force), bounds=None, heading=None)
     elif variant == 2:  # a bare call: no motion, a scalar preference
@@ -108,26 +135,26 @@ def _step_both(avs, rng, k, n, obstacle, ring, variant):
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_compiled_avoidance_equals_reference_on_random_scenes(pioneer, case):
-    kw, expect = CASES[case]
+    kw, expect, plain_kw = CASES[case]
     avs = _pair(pioneer, **kw)
     rng = np.random.default_rng(sum(map(ord, case)))
     n, steps = 40, 120
     for av in avs:
         av.reset(n)
-    obstacle = np.column_stack([rng.uniform(0.3, 2.5, n), rng.uniform(-0.4, 0.4, n)])
-    seen = dict.fromkeys(("remembered", "refused", "slowed", "committed", "flipped", "pushed", "contact"), 0)
+    obstacle, walls, pillar = _obstacles(rng, n)
+    seen = dict.fromkeys(("remembered", "refused", "slowed", "committed", "flipped", "pushed", "plain"), 0)
     side = np.zeros(n)
-    # the gaps do not depend on the side taken: a reference without the contact test shows where it closes a gap
-    plain = _pair(pioneer, **{**kw, "contact_depth": None})[0]
+    plain = _pair(pioneer, **{**kw, **plain_kw})[0]
     plain.reset(n)
     for k in range(steps):
         # obstacles approach and are passed, new ones appear
         obstacle[:, 0] -= 0.03
         new = (obstacle[:, 0] < -0.5) | (rng.random(n) < 0.01)
-        obstacle[new] = np.column_stack([rng.uniform(0.5, 2.5, n), rng.uniform(-0.4, 0.4, n)])[new]
-        out, r, x, call = _step_both(avs, rng, k, n, obstacle, pioneer.sonar,
+        o, w, p = _obstacles(rng, n)
+        obstacle[new], walls[new], pillar[new] = o[new], w[new], p[new]
+        out, r, x, call = _step_both(avs, rng, k, n, (obstacle, walls, pillar), pioneer.sonar,
                                      variant=k % 3 if case != "free-space-contact" else 0)
-        gaps = plain.step(r, x, 0.1, **call)
+        other = plain.step(r, x, 0.1, **call)
         ref = avs[0]
         seen["remembered"] += int(out["remembered"].sum())
         seen["refused"] += int(out["swing_refused"].sum())
@@ -135,7 +162,8 @@ def test_compiled_avoidance_equals_reference_on_random_scenes(pioneer, case):
         seen["committed"] += int(ref._committed.sum())
         seen["flipped"] += int(((side != 0) & (ref.side == -side)).sum())
         seen["pushed"] += int((out["remembered"] & (out["f_t"] > 0) & ~out["obstacle"]).sum())
-        seen["contact"] += int(((out["gap_left"] != gaps["gap_left"]) | (out["gap_right"] != gaps["gap_right"])).sum())
+        seen["plain"] += int(((out["gap_left"] != other["gap_left"]) | (out["gap_right"] != other["gap_right"])
+                              | (plain.side != ref.side)).sum())
         side = ref.side.copy()
     for event in expect:
         assert seen[event] > 0, f"{case}: no {event} in {steps} periods of {n} robots ({seen})"
@@ -214,9 +242,7 @@ def test_compiled_avoidance_equals_reference_over_whole_runs(pioneer, scenario, 
     a, b = runs["reference"], runs["compiled"]
     assert a.status == b.status
     for name in ("t", "pose", "state", "estimate", "u", "omega", "saturated", "odometry", "ranges", "fresh"):
-        ta, tb = getattr(a, name), getattr(b, name)
-        assert np.asarray(ta).shape == np.asarray(tb).shape, name
-        np.testing.assert_allclose(ta, tb, err_msg=name, equal_nan=True, **TOL)
+        _same(getattr(a, name), getattr(b, name), name)
     [ca], [cb] = made["reference"], made["compiled"]
     assert ca.avoid.backend == "reference" and cb.avoid.backend == "compiled"
     assert len(ca.history) == len(cb.history) > 100
