@@ -9,7 +9,10 @@ Measures, in the same run:
 - each compiled kernel of the stack (``design/stack/_kernels.py``) against the numpy reference it replaced, at
   N = 1 and N = 1000 (the call overhead the kernels remove, and their cost on a batch);
 - ``Estimator.step`` compiled (one numba kernel per period, ``design/stack/_estimator_kernels.py``) against its numpy
-  reference (``EstimatorSettings(backend="reference")``) on the same observations, at N = 1 and N = 1000.
+  reference (``EstimatorSettings(backend="reference")``) on the same observations, at N = 1 and N = 1000;
+- ``Avoidance.step`` compiled (numba stages, ``design/stack/_avoidance_kernels.py``) against its numpy reference
+  (``AvoidanceSettings(backend="reference")``): its time per period and its share of ``Controller.step``, at N = 1
+  and N = 1000.
 
 Prints microseconds per robot-step and the ratios. Usage::
 
@@ -136,16 +139,59 @@ def bench_estimator(robot, steps: int) -> None:
               f"{per['reference'] / per['compiled']:5.1f}x")
 
 
+def bench_avoidance(gains, robot, steps: int) -> None:
+    """``Controller.step`` with the avoidance compiled and with its numpy reference: the avoidance's time and share."""
+    from corridornav.design.stack.avoidance import AvoidanceSettings
+
+    rng = np.random.default_rng(5)
+    print("Avoidance.step in Controller.step, compiled vs numpy reference (us per period, best of 3):")
+    for n in (1, 1000):
+        obs = _observations(n, steps if n == 1 else max(10, steps // 4), rng, robot.sonar.n)
+        per = {}
+        for backend in ("compiled", "reference"):
+            ctl = Controller(gains, robot, avoidance=AvoidanceSettings(backend=backend))
+            spent = [0.0]
+            inner = ctl.avoid.step
+
+            def timed(*a, inner=inner, spent=spent, **kw):
+                t0 = time.perf_counter()
+                out = inner(*a, **kw)
+                spent[0] += time.perf_counter() - t0
+                return out
+
+            ctl.avoid.step = timed  # type: ignore[method-assign]
+
+            def run(ctl=ctl, obs=obs, n=n, spent=spent):
+                spent[0] = 0.0
+                ctl.reset(n)
+                for o in obs:
+                    ctl.step(o)
+                return spent[0]
+
+            run()  # JIT / cache load
+            best = (np.inf, 0.0)
+            for _ in range(3):
+                t0 = time.perf_counter()
+                av = run()
+                best = min(best, (time.perf_counter() - t0, av))
+            per[backend] = (best[0] / len(obs), best[1] / len(obs))
+        (tc, ac), (tr, ar) = per["compiled"], per["reference"]
+        print(f"  N = {n:4d}: Controller.step {tc * 1e6:9.1f} (avoidance {ac * 1e6:7.1f}, {ac / tc:4.0%})  with the numpy "
+              f"avoidance {tr * 1e6:9.1f} (avoidance {ar * 1e6:7.1f}, {ar / tr:4.0%})  -> avoidance {ar / ac:5.1f}x")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="robots in the batch")
     ap.add_argument("--steps", type=int, default=200, help="steps per timing")
     ap.add_argument("--loop-robots", type=int, default=100, help="robots timed in the naive loop (scaled to --n)")
-    ap.add_argument("--kernels", action="store_true", help="only the kernels and the estimator's period against the numpy")
+    ap.add_argument("--kernels", action="store_true",
+                    help="only the kernels, the estimator's and the avoidance's periods against numpy")
     args = ap.parse_args(argv)
     gains, robot = load_gains("paper"), load_robot("pioneer-2dx")
     bench_kernels(robot, gains)
     bench_estimator(robot, args.steps)
+    bench_avoidance(gains, robot, args.steps)
     if args.kernels:
         return
     rng = np.random.default_rng(0)

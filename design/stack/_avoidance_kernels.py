@@ -28,7 +28,8 @@ constants that come from Python's ``math`` (``exp`` of the impedance step, ``tan
 wrapper with Python's ``math``.
 
 Constants come in ``c`` (float, indexed by :data:`FLOAT_CONSTANTS`) and ``ic`` (int, :data:`INT_CONSTANTS`); the ring's
-tables in ``tab`` (float, shape (6, n_sonar): the transducers' x, y, heading, cos, sin and the forward mask) and the
+tables in ``tab`` (float, shape (8, n_sonar): the transducers' x, y, heading, its cos and sin, the forward mask, and
+the sines of the cone's edges, heading -+ validity_angle, all numpy's) and the
 neighbour tables ``nbi`` (int, shape (3, n_sonar, D): index, real, counter-clockwise side) and ``nbb`` (float,
 shape (n_sonar, D): unwrapped bearing). The per-robot state arrays are updated in place. The kernels do no
 validation: the wrapper checks shapes and dtypes first and runs the reference otherwise.
@@ -71,7 +72,7 @@ BOOL_FIELDS = ("obstacle", "remembered", "swing_refused")
 _OBSTACLE, _REMEMBERED, _REFUSED = range(3)
 
 # Rows of the ring table ``tab``.
-_TX, _TY, _TBETA, _TCOS, _TSIN, _TFWD = range(6)
+_TX, _TY, _TBETA, _TCOS, _TSIN, _TFWD, _TSLO, _TSHI = range(8)
 # Rows of the per-robot float scratch ``sn`` (shape (len, N)) and bool scratch ``bn``.
 _S_TIE, _S_NEAR_SIDE = range(2)
 _B_ROW, _B_VIRT, _B_NEAR, _B_FRONT, _B_HIT_L, _B_HIT_R = range(6)
@@ -229,7 +230,11 @@ def legacy_side(c, tab, sm, bm, sn, x_a, side, fo, bo):  # pragma: no cover - co
 
 @njit(cache=True)
 def echo_points(r, c, tab, nbi, nbb, sm, bm, bn):  # pragma: no cover - compiled
-    """``Avoidance._echo_points`` for the robots with an obstacle: echo points, echoes, lateral extents."""
+    """``Avoidance._echo_points`` for the robots with an obstacle: echo points, echoes, lateral extents.
+
+    A transducer without an echo is its own position (``rr = 0``); a cone edge no neighbour moves, and the axis of a
+    point no neighbour agrees with, take their sines and cosines from ``tab`` (numpy's, as the reference computes).
+    """
     n, m = r.shape
     depth = nbi.shape[2]
     rmax, v, tol = c[_RMAX], c[_VALID], c[_SAME]
@@ -241,16 +246,20 @@ def echo_points(r, c, tab, nbi, nbb, sm, bm, bn):  # pragma: no cover - compiled
             x = r[i, j]
             bm[_M_ECHO, i, j] = math.isfinite(x) and x < rmax
         for j in range(m):
-            echo = bm[_M_ECHO, i, j]
-            rr = r[i, j] if echo else 0.0
+            px, py = tab[_TX, j], tab[_TY, j]
+            if not bm[_M_ECHO, i, j]:  # rr = 0: the point is the transducer, its extent nil
+                sm[_M_EX, i, j], sm[_M_EY, i, j], sm[_M_LO, i, j], sm[_M_HI, i, j] = px, py, py, py
+                continue
+            rr = r[i, j]
             beta = tab[_TBETA, j]
             total, count = beta, 1.0
             lo, hi = beta - v, beta + v
             amin, amax = beta, beta
+            new_lo, new_hi = False, False
             for d in range(depth):  # the neighbours in the pairs' order: the sums are those of one pair at a time
                 k = nbi[0, j, d]
                 rk = r[i, k] if bm[_M_ECHO, i, k] else 0.0
-                if nbi[1, j, d] != 0 and echo and bm[_M_ECHO, i, k] and abs(rr - rk) <= tol:
+                if nbi[1, j, d] != 0 and bm[_M_ECHO, i, k] and abs(rr - rk) <= tol:
                     bk = nbb[j, d]
                     total += bk
                     count += 1.0
@@ -258,26 +267,35 @@ def echo_points(r, c, tab, nbi, nbb, sm, bm, bn):  # pragma: no cover - compiled
                     hi = _nmin(hi, bk + v)
                     amin = _nmin(amin, bk)
                     amax = _nmax(amax, bk)
+                    new_lo, new_hi = True, True
             for d in range(depth):
                 k = nbi[0, j, d]
                 rk = r[i, k] if bm[_M_ECHO, i, k] else 0.0
-                if nbi[1, j, d] != 0 and echo and not (bm[_M_ECHO, i, k] and rk <= rr + tol):
+                if nbi[1, j, d] != 0 and not (bm[_M_ECHO, i, k] and rk <= rr + tol):
                     bk = nbb[j, d]
                     if nbi[2, j, d] != 0:
                         hi = _nmin(hi, _nmax(bk - v, beta))
+                        new_hi = True
                     else:
                         lo = _nmax(lo, _nmin(bk + v, beta))
+                        new_lo = True
             if lo > hi:
                 lo, hi = amin, amax
-            mean_bearing = total / count
-            px, py = tab[_TX, j], tab[_TY, j]
-            y0, y1 = py + rr * math.sin(lo), py + rr * math.sin(hi)
+                new_lo, new_hi = True, True
+            s_lo = math.sin(lo) if new_lo else tab[_TSLO, j]
+            s_hi = math.sin(hi) if new_hi else tab[_TSHI, j]
+            if count > 1.0:
+                mean_bearing = total / count
+                c_mb, s_mb = math.cos(mean_bearing), math.sin(mean_bearing)
+            else:  # total / 1 = the axis
+                c_mb, s_mb = tab[_TCOS, j], tab[_TSIN, j]
+            y0, y1 = py + rr * s_lo, py + rr * s_hi
             up = lo < half_pi and hi > half_pi
             down = lo < -half_pi and hi > -half_pi
             sm[_M_LO, i, j] = py - rr if down else _nmin(y0, y1)
             sm[_M_HI, i, j] = py + rr if up else _nmax(y0, y1)
-            sm[_M_EX, i, j] = px + rr * math.cos(mean_bearing)
-            sm[_M_EY, i, j] = py + rr * math.sin(mean_bearing)
+            sm[_M_EX, i, j] = px + rr * c_mb
+            sm[_M_EY, i, j] = py + rr * s_mb
 
 
 @njit(cache=True)
@@ -475,26 +493,35 @@ def swing_hits(c, ic, bn, pf, pb, x_a, bh):  # pragma: no cover - compiled
     """:func:`~corridornav.design.stack.avoidance.swing_hits` per robot, the turn ``2 x_a`` (the side flip's).
 
     Writes ``bh[_B_HIT_L]``, ``bh[_B_HIT_R]``: turning left (right) on the spot would bring a surface point beside
-    the body within ``swing_margin`` of the footprint.
+    the body within ``swing_margin`` of the footprint. Only points a rotation can bring into the grown footprint are
+    swept (their distance from the centre within its corners', with a 1e-9 relative guard far above rounding), and
+    none for a nil turn (the rotation is then the identity and a point beside the body is outside by definition):
+    shortcuts that give the reference's answer.
     """
     n, mm = pf.shape[1], pf.shape[2]
     front, rear, hw, margin = c[_FRONT], c[_REAR], c[_HW], c[_SWING]
     samples = ic[_SAMPLES]
     x_hi, x_lo, y_hi = front + margin, -rear - margin, hw + margin
+    reach2 = (max(x_hi * x_hi, x_lo * x_lo) + y_hi * y_hi) * (1.0 + 1e-9)
+    cand = np.empty(mm, dtype=np.int64)
     for i in range(n):
         hit_l, hit_r = False, False
-        if bn[_B_ROW, i] and ic[_SWING_ON] != 0:
-            theta = 2.0 * x_a[i]
-            for k in range(1, samples + 1):
+        theta = 2.0 * x_a[i]
+        if bn[_B_ROW, i] and ic[_SWING_ON] != 0 and theta != 0.0:
+            nc = 0
+            for j in range(mm):
+                x, y = pf[_P_X, i, j], pf[_P_Y, i, j]
+                if (pb[_P_SURF, i, j] and x >= -rear and x <= front and not (x <= x_hi and x >= x_lo and abs(y) <= y_hi)
+                        and x * x + y * y <= reach2):
+                    cand[nc] = j
+                    nc += 1
+            for k in range(1, samples + 1 if nc else 1):
                 if hit_l and hit_r:
                     break
                 th = theta * k / samples
                 cs, s_th = math.cos(th), math.sin(th)
-                for j in range(mm):
-                    x, y = pf[_P_X, i, j], pf[_P_Y, i, j]
-                    if not (pb[_P_SURF, i, j] and x >= -rear and x <= front) or (
-                            x <= x_hi and x >= x_lo and abs(y) <= y_hi):
-                        continue
+                for q in range(nc):
+                    x, y = pf[_P_X, i, cand[q]], pf[_P_Y, i, cand[q]]
                     qx, qy = cs * x + s_th * y, -s_th * x + cs * y
                     hit_l = hit_l or (qx <= x_hi and qx >= x_lo and abs(qy) <= y_hi)
                     qx, qy = cs * x + -1.0 * s_th * y, 1.0 * s_th * x + cs * y

@@ -522,8 +522,9 @@ class Avoidance:
         ic = np.array([int(ints[name]) for name in k.INT_CONSTANTS], dtype=np.int64)
         beta = ring.poses[:, 2]
         fwd = np.abs(np.angle(np.exp(1j * beta))) < self.selector.sector
+        v = ring.validity_angle
         tab = np.ascontiguousarray(np.stack([ring.poses[:, 0], ring.poses[:, 1], beta, self._cos, self._sin,
-                                             fwd.astype(float)]), dtype=float)
+                                             fwd.astype(float), np.sin(beta - v), np.sin(beta + v)]), dtype=float)
         nbi = np.ascontiguousarray(np.stack([self._nb, self._nb_has, self._nb_up]), dtype=np.int64)
         return c, ic, tab, nbi, np.ascontiguousarray(self._nb_bearing, dtype=float)
 
