@@ -14,7 +14,11 @@ Each kernel is the twin of a numpy reference in the public modules, which stays 
 - :func:`odometry_step_nb`, :func:`odometry_jacobian_nb`, :func:`odometry_noise_nb` - eqs. (19)-(20) and
   the process noise of eq. (24) (:mod:`~corridornav.design.stack.odometry`);
 - :func:`law_commands` - the law of eqs. (3), (7), (9) (:func:`corridornav.analysis.law.commands`, the
-  single source of the law; this twin is tested equal to it).
+  single source of the law; this twin is tested equal to it);
+- :func:`avoidance_inputs`, :func:`command_glue` - the controller's glue around the avoidance (its inputs from the
+  estimate; eq. 15's ``u cos(psi)``, the governor, ``omega + omega_p`` and the saturation), twins of
+  ``Controller._avoidance``, ``Controller._speed`` and :func:`~corridornav.design.stack.interface.saturate`
+  (``tests/design/stack/test_avoidance_kernel.py``: every ``Command.info`` field equal over whole runs).
 
 Why compiled: at ``N = 1`` the numpy forms cost one call overhead (~1 us) per elementwise operation,
 tens of operations per function; a kernel is one call. Every kernel loops over robots independently
@@ -30,6 +34,8 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "avoidance_inputs",
+    "command_glue",
     "fuzzy_factors",
     "law_commands",
     "observation_information2",
@@ -329,3 +335,61 @@ def state_from_info2(y, Y):  # pragma: no cover - compiled
         x[i, 0], x[i, 1], P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1] = state_one(
             y[i, 0], y[i, 1], Y[i, 0, 0], Y[i, 0, 1], Y[i, 1, 0], Y[i, 1, 1])
     return x, P
+
+
+@njit(cache=True)
+def avoidance_inputs(wheels, x_use, turn, wall_lost, follow, corridor, width, track):  # pragma: no cover - compiled
+    """The avoidance's inputs from the estimate (``Controller._avoidance``), each (N,) or (N, 2).
+
+    Returns ``(u_m, omega_m, x_tilde, phi, bounds, force)``: the measured body velocity
+    (:func:`~corridornav.design.stack.odometry.body_velocity`), the state used (contiguous columns), the walls'
+    lateral distances ``(W/2 - x_tilde, W/2 + x_tilde)`` of the tracked width ``width`` (N,) (corridor mode) and the
+    imposed side: the turn in
+    progress in a corridor; in a wall mode the turn, else toward the followed wall's side once it has ended, else
+    away from it.
+    """
+    n = wheels.shape[0]
+    u, w, x0, x1 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    bounds, force = np.empty((n, 2)), np.empty(n)
+    for i in range(n):
+        u[i] = (wheels[i, 0] + wheels[i, 1]) / 2
+        w[i] = (wheels[i, 1] - wheels[i, 0]) / track
+        x = x_use[i, 0]
+        x0[i], x1[i] = x, x_use[i, 1]
+        half = width[i] / 2
+        bounds[i, 0], bounds[i, 1] = half - x, half + x
+        t = turn[i]
+        if corridor:
+            force[i] = t
+        else:
+            force[i] = t if t != 0.0 else (follow[i] if wall_lost[i] else -follow[i])
+    return u, w, x0, x1, bounds, force
+
+
+@njit(cache=True)
+def command_glue(u, w, psi, omega_p, speed, x_tilde, turn, target, u_d, k, omega_max, half_track,
+                 wheel_max):  # pragma: no cover - compiled
+    """The commands after the law (``Controller._speed``, ``w + omega_p``, :func:`.interface.saturate`).
+
+    ``u_c = u cos(psi) speed`` (``u`` replaced by ``max(u_d - k |x_tilde|, 0)`` where ``target`` and ``psi != 0``
+    with no turn in progress), ``w_c = w + omega_p``; then ``|omega| <= omega_max`` and the wheel speeds' limit
+    (``u`` and ``omega`` scaled together). Returns ``(u_c, w_c, u_s, w_s, saturated)``, each (N,).
+    """
+    n = u.shape[0]
+    u_c, w_c, u_s, w_s = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    sat = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        ui, p = u[i], psi[i]
+        if target and p != 0.0 and turn[i] == 0.0:
+            a = u_d - k * abs(x_tilde[i])
+            ui = a if (a >= 0.0 or math.isnan(a)) else 0.0  # numpy.maximum(a, 0): NaN propagates
+        uc = ui * math.cos(p) * speed[i]
+        wc = w[i] + omega_p[i]
+        # numpy.clip: NaN propagates
+        wl = wc if (wc != wc or wc > -omega_max) else -omega_max
+        wl = wl if (wl != wl or wl < omega_max) else omega_max
+        peak = abs(uc) + abs(wl) * half_track
+        scale = wheel_max / max(peak, 1e-300) if peak > wheel_max else 1.0
+        u_c[i], w_c[i], u_s[i], w_s[i] = uc, wc, uc * scale, wl * scale
+        sat[i] = (wl != wc) or scale < 1.0
+    return u_c, w_c, u_s, w_s, sat

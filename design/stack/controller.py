@@ -25,7 +25,7 @@ from corridornav.analysis.gains import GainSet
 from corridornav.analysis.law import commands
 
 from ..robot import RobotProfile
-from ._kernels import law_commands
+from ._kernels import avoidance_inputs, command_glue, law_commands
 from .avoidance import Avoidance, AvoidanceSettings
 from .estimator import ESTIMATORS, Estimate, Estimator, EstimatorSettings, settings_from_kwargs
 from .fuzzy import FuzzyCovariance
@@ -67,7 +67,9 @@ class Controller:
     **estimator_kwargs
         Fields of :class:`EstimatorSettings` by name (``initial_std``, ``gate``, ``gate_reset``,
         ``corner_switch``, ...), the first build's keywords; with ``lane`` and ``sector`` of
-        :class:`AvoidanceSettings`.
+        :class:`AvoidanceSettings`. ``backend`` (``"compiled"`` or ``"reference"``) sets the estimator's, the
+        avoidance's and the glue's between them (:attr:`backend`): ``"reference"`` runs the whole period in numpy,
+        the oracle of the compiled one.
 
     Examples
     --------
@@ -94,6 +96,8 @@ class Controller:
         if state_source not in STATE_SOURCES:
             raise ValueError(f"Controller.state_source: expected one of {', '.join(STATE_SOURCES)}, got {state_source!r}")
         av_kw: dict[str, Any] = {k: estimator_kwargs.pop(k) for k in ("lane", "sector") if k in estimator_kwargs}
+        if "backend" in estimator_kwargs:  # the whole period's, the avoidance's too
+            av_kw["backend"] = estimator_kwargs["backend"]
         if isinstance(estimator, EstimatorSettings):
             if estimator_kwargs:
                 raise TypeError(f"Controller: unexpected keyword {sorted(estimator_kwargs)[0]!r} with an EstimatorSettings")
@@ -105,6 +109,10 @@ class Controller:
         if self.mode is not Mode.CORRIDOR and (d_wall is None or not _is_positive(d_wall)):
             raise ValueError(f"Controller.d_wall: expected a positive number in m, got {d_wall!r}")
         self.estimator_obj = Estimator(robot, self.mode, d_wall, est_settings, fuzzy)
+        #: How the glue between the estimator, the law and the avoidance runs (``"compiled"``: the numba twins of
+        #: :meth:`_avoidance`'s inputs, :meth:`_speed` and :func:`.saturate`; ``"reference"``: numpy), as the
+        #: estimator's settings say.
+        self.backend = est_settings.backend
         self.gains, self.robot, self.d_wall = gains, robot, d_wall
         self.estimator = est_settings.kind
         self.state_source = state_source
@@ -187,10 +195,14 @@ class Controller:
         dt = self.robot.dt if t_prev is None else float(obs.t) - t_prev
         x_use = np.asarray(obs.true_state, dtype=float).copy() if self.state_source == "true" else est.x
         u, w = self._law(x_use)
-        av = self._avoidance(np.asarray(obs.ranges, dtype=float).reshape(self.n, -1), x_use, est, obs, dt)
-        u_c = self._speed(u, x_use, av, est)
-        w_c = w + av["omega_p"]
-        u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
+        compiled = self.backend == "compiled" and x_use.dtype == np.float64 and x_use.shape == (self.n, 2)
+        av = self._avoidance(np.asarray(obs.ranges, dtype=float).reshape(self.n, -1), x_use, est, obs, dt, compiled)
+        if compiled:
+            u_c, w_c, u_s, w_s, sat = self._commands_compiled(u, w, x_use, av, est)
+        else:
+            u_c = self._speed(u, x_use, av, est)
+            w_c = w + av["omega_p"]
+            u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
         info = self._info(est, x_use, av, u_c, w_c, obs)
         if self.record:
             self.history.append({"t": float(obs.t), "u": u_s.copy(), "omega": w_s.copy(), "saturated": sat.copy(), **info})
@@ -223,13 +235,32 @@ class Controller:
             u = np.where(obstacle_turn, along, u)
         return u * np.cos(psi) * av["speed"]
 
-    def _avoidance(self, r: np.ndarray, x_use: np.ndarray, est: Estimate, obs: Observation, dt: float) -> dict[str, np.ndarray]:
+    def _commands_compiled(self, u: np.ndarray, w: np.ndarray, x: np.ndarray, av: dict[str, np.ndarray],
+                           est: Estimate) -> tuple[np.ndarray, ...]:
+        """:meth:`_speed`, ``w + omega_p`` and :func:`.saturate` in one numba pass (:func:`._kernels.command_glue`)."""
+        g, robot, st = self.gains, self.robot, self.avoid.settings
+        target = st.target_speed and st.policy == "free-space" and self.mode is Mode.CORRIDOR
+        return command_glue(np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(w, dtype=float), av["psi"],
+                            av["omega_p"], av["speed"], np.ascontiguousarray(x[:, 0]), np.asarray(est.turn, dtype=float),
+                            target, g.u_d, g.k, robot.omega_max, robot.track_width / 2, robot.wheel_speed_max)
+
+    def _avoidance(self, r: np.ndarray, x_use: np.ndarray, est: Estimate, obs: Observation, dt: float,
+                   compiled: bool = False) -> dict[str, np.ndarray]:
         """Eqs. (11)-(15): away from a followed wall (toward its side once it ended), toward the branch after a junction."""
         n = self.n
         if not self.use_avoidance:
             z0 = np.zeros(n)
             return {"psi": z0, "omega_p": z0, "x_a": z0, "f_t": z0, "f_r": z0, "speed": np.ones(n), "obstacle": np.zeros(n, bool),
                     "remembered": np.zeros(n, bool), "gap_left": z0, "gap_right": z0, "swing_refused": np.zeros(n, bool)}
+        wheels = obs.wheel_speeds
+        if compiled and type(wheels) is np.ndarray and wheels.dtype == np.float64 and wheels.shape == (n, 2):
+            corridor = self.mode is Mode.CORRIDOR
+            u_m, w_m, x0, x1, bounds_c, force_c = avoidance_inputs(
+                wheels, x_use, np.asarray(est.turn, dtype=float), np.asarray(est.wall_lost, dtype=bool),
+                np.asarray(est.follow, dtype=float), corridor, self.estimator_obj._width, self.robot.track_width)
+            if corridor:
+                return self.avoid.step(r, x0, dt, None, motion=(u_m, w_m), force=force_c, bounds=bounds_c, heading=x1)
+            return self.avoid.step(r, x0, dt, force_c, motion=(u_m, w_m), force=force_c)
         from .odometry import body_velocity
 
         u_m, w_m = body_velocity(np.asarray(obs.wheel_speeds, dtype=float).reshape(n, 2), self.robot.track_width)

@@ -16,11 +16,12 @@ the numba stages. Three checks, each able to fail:
 Agreement is asserted to the last bit (stricter than 1e-12; see ``_same``).
 """
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-from corridornav.design import load_robot
+from corridornav.design import Observation, load_robot
 from corridornav.design.stack.avoidance import Avoidance, AvoidanceSettings
 from corridornav.design.stack.controller import Controller
 from corridornav.sim import simulate
@@ -213,13 +214,34 @@ def test_backend_is_validated():
     assert AvoidanceSettings().backend == "compiled"
 
 
-def _factory(backend, made, policy):
+def _factory(made, **kw):
     def make(gains, robot, sc):
         ctl = Controller(gains, robot, mode=sc.mode, d_wall=sc.d_wall if sc.mode != "corridor" else None,
-                         branch=sc.branch, record=True, avoidance=AvoidanceSettings(policy=policy, backend=backend))
+                         branch=sc.branch, record=True, **kw)
         made.append(ctl)
         return ctl
     return make
+
+
+def _same_runs(scenario, seed, robot, options, kw_ref, kw_comp):
+    """Run ``scenario`` with two controllers; every trace, every period's ``Command.info`` and the end state equal."""
+    runs, made = {}, {}
+    for name, kw in (("reference", kw_ref), ("compiled", kw_comp)):
+        made[name] = []
+        runs[name] = simulate(scenario, robot, GAINS, seed=seed, options=options, controller=_factory(made[name], **kw))
+    a, b = runs["reference"], runs["compiled"]
+    assert a.status == b.status
+    for name in ("t", "pose", "state", "estimate", "u", "omega", "saturated", "odometry", "ranges", "fresh"):
+        _same(getattr(a, name), getattr(b, name), name)
+    [ca], [cb] = made["reference"], made["compiled"]
+    assert len(ca.history) == len(cb.history) > 100
+    for k, (ha, hb) in enumerate(zip(ca.history, cb.history, strict=True)):
+        assert ha.keys() == hb.keys()
+        for key in ha:
+            _same(ha[key], hb[key], f"period {k}: info[{key!r}]")
+    for name in STATE:
+        _same(getattr(ca.avoid, name), getattr(cb.avoid, name), f"end: {name}")
+    return ca, cb
 
 
 RUNS = [("cluttered", 0, "free-space", "physical"), ("cluttered", 3, "free-space", "physical"),
@@ -232,27 +254,66 @@ RUNS = [("cluttered", 0, "free-space", "physical"), ("cluttered", 3, "free-space
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario,seed,policy,sonar", RUNS)
 def test_compiled_avoidance_equals_reference_over_whole_runs(pioneer, scenario, seed, policy, sonar):
-    """Every period's ``Command.info`` and every recorded trace of a closed-loop run agree (the deployed stack)."""
-    runs, made = {}, {}
+    """The avoidance alone on either backend in the deployed stack: every trace and ``Command.info`` field agree."""
     options = SimOptions(sonar=SonarOptions(model=sonar))
-    for backend in ("reference", "compiled"):
-        made[backend] = []
-        runs[backend] = simulate(scenario, pioneer, GAINS, seed=seed, options=options,
-                                 controller=_factory(backend, made[backend], policy))
-    a, b = runs["reference"], runs["compiled"]
-    assert a.status == b.status
-    for name in ("t", "pose", "state", "estimate", "u", "omega", "saturated", "odometry", "ranges", "fresh"):
-        _same(getattr(a, name), getattr(b, name), name)
-    [ca], [cb] = made["reference"], made["compiled"]
+    ca, cb = _same_runs(scenario, seed, pioneer, options, {"avoidance": AvoidanceSettings(policy=policy, backend="reference")},
+                        {"avoidance": AvoidanceSettings(policy=policy, backend="compiled")})
     assert ca.avoid.backend == "reference" and cb.avoid.backend == "compiled"
-    assert len(ca.history) == len(cb.history) > 100
-    active = 0
-    for k, (ha, hb) in enumerate(zip(ca.history, cb.history, strict=True)):
-        assert ha.keys() == hb.keys()
-        for key in ha:
-            _same(ha[key], hb[key], f"period {k}: info[{key!r}]")
-        active += int(np.any(ha["f_t"] > 0))
-    for name in STATE:
-        _same(getattr(ca.avoid, name), getattr(cb.avoid, name), f"end: {name}")
+    assert ca.backend == cb.backend == "compiled"
     if scenario in ("cluttered", "l-turn", "t-junction", "paper-wall-following"):
-        assert active > 0, f"{scenario}: the avoidance never pushed"
+        assert any(np.any(h["f_t"] > 0) for h in ca.history), f"{scenario}: the avoidance never pushed"
+
+
+STACK_RUNS = [("cluttered", 0, {}), ("cluttered", 1, {"avoidance": AvoidanceSettings(target_speed=True)}),
+              ("paper-wall-following", 2, {}), ("wall-left-gaps", 1, {}), ("t-junction", 0, {}),
+              ("t-junction", 1, {"avoidance": AvoidanceSettings(target_speed=True)}),
+              ("l-turn", 0, {"avoidance": AvoidanceSettings(target_speed=True)}),
+              ("l-turn", 3, {"avoidance": False}), ("paper-corridor", 1, {"state_source": "true"})]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario,seed,kw", STACK_RUNS)
+def test_compiled_period_equals_reference_over_whole_runs(pioneer, scenario, seed, kw):
+    """``Controller(backend=...)``: the whole period (estimator, avoidance and the glue between them: its inputs, eq.
+    15's speed, the governor, the saturation) compiled against all-numpy, every trace and info field equal."""
+    ca, cb = _same_runs(scenario, seed, pioneer, None, {**kw, "backend": "reference"}, {**kw, "backend": "compiled"})
+    assert (ca.backend, ca.avoid.backend, ca.estimator_obj.backend) == ("reference",) * 3
+    assert (cb.backend, cb.avoid.backend, cb.estimator_obj.backend) == ("compiled",) * 3
+    if kw.get("avoidance", True) is not False and scenario in ("cluttered", "t-junction", "paper-wall-following"):
+        assert any(np.any(h["psi"] != 0) for h in ca.history), f"{scenario}: the avoidance never turned"
+
+
+@pytest.mark.parametrize("mode,d_wall,kw", [("corridor", None, {}), ("corridor", None, {"target_speed": True}),
+                                            ("wall-right", 0.5, {}), ("wall-left", 0.6, {"policy": "legacy"})])
+def test_controller_period_equal_on_random_scenes(pioneer, mode, d_wall, kw):
+    """The deployed Controller on the random scenes, limits low enough to saturate: commands and every info field."""
+    robot = dataclasses.replace(pioneer, omega_max=0.4, wheel_speed_max=0.35)
+    ctls = [Controller(GAINS, robot, mode, d_wall, backend=b, avoidance=AvoidanceSettings(**kw))
+            for b in ("reference", "compiled")]
+    rng = np.random.default_rng(sum(map(ord, mode)) + len(kw))
+    n = 32
+    world = list(_obstacles(rng, n))
+    state = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n)])
+    for ctl in ctls:
+        ctl.reset(n, state)
+    seen = {"saturated": 0, "psi": 0, "slowed": 0}
+    for k in range(80):
+        world[0][:, 0] -= 0.03
+        new = world[0][:, 0] < -0.5
+        fresh_world = _obstacles(rng, n)
+        for w, f in zip(world, fresh_world, strict=True):
+            w[new] = f[new]
+        r = _scene(robot.sonar, rng, n, *world)
+        state = np.clip(state + rng.normal(0.0, 0.02, (n, 2)), -0.5, 0.5)
+        obs = Observation(t=0.1 * k, ranges=r, fresh=rng.random(r.shape) < 0.6,
+                          wheel_speeds=rng.uniform(0.0, 0.4, (n, 2)), true_state=state.copy())
+        a, b = (ctl.step(obs) for ctl in ctls)
+        for name in ("u", "omega", "saturated"):
+            _same(getattr(a, name), getattr(b, name), f"period {k}: Command.{name}")
+        assert a.info.keys() == b.info.keys()
+        for key in a.info:
+            _same(a.info[key], b.info[key], f"period {k}: info[{key!r}]")
+        seen["saturated"] += int(a.saturated.sum())
+        seen["psi"] += int((a.info["psi"] != 0).sum())
+        seen["slowed"] += int((a.info["speed"] < 1).sum())
+    assert seen["saturated"] > 0 and seen["psi"] > 0, seen
