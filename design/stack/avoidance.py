@@ -41,6 +41,10 @@ Choices (the paper leaves them open; documented in ``docs/controller.md``)
   or ``memory_time`` old; the side is released only then. A side can be imposed (``force``): away
   from a followed wall in wall modes, the branch after a junction switch. ``x_a`` still follows the
   exact impedance step, so ``0 <= x_a <= a/K`` holds as before.
+
+The period runs as numba stages over the robots (:mod:`._avoidance_kernels`, ``AvoidanceSettings.backend =
+"compiled"``, the default); the numpy code below (:meth:`Avoidance._step_reference`) stays as their oracle
+(``docs/controller.md``, "The compiled period").
 """
 
 from __future__ import annotations
