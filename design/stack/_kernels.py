@@ -37,6 +37,7 @@ __all__ = [
     "avoidance_inputs",
     "command_glue",
     "fuzzy_factors",
+    "info_arrays",
     "law_commands",
     "observation_information2",
     "odometry_jacobian_nb",
@@ -341,7 +342,7 @@ def state_from_info2(y, Y):  # pragma: no cover - compiled
 def avoidance_inputs(wheels, x_use, turn, wall_lost, follow, corridor, width, track):  # pragma: no cover - compiled
     """The avoidance's inputs from the estimate (``Controller._avoidance``), each (N,) or (N, 2).
 
-    Returns ``(u_m, omega_m, x_tilde, phi, bounds, force)``: the measured body velocity
+    Returns ``(rows, bounds)``: ``rows`` (5, N) holds ``u_m, omega_m, x_tilde, phi, force``, the measured body velocity
     (:func:`~corridornav.design.stack.odometry.body_velocity`), the state used (contiguous columns), the walls'
     lateral distances ``(W/2 - x_tilde, W/2 + x_tilde)`` of the tracked width ``width`` (N,) (corridor mode) and the
     imposed side: the turn in
@@ -349,21 +350,20 @@ def avoidance_inputs(wheels, x_use, turn, wall_lost, follow, corridor, width, tr
     away from it.
     """
     n = wheels.shape[0]
-    u, w, x0, x1 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    bounds, force = np.empty((n, 2)), np.empty(n)
+    rows, bounds = np.empty((5, n)), np.empty((n, 2))  # one array each: numba boxes every array it returns
     for i in range(n):
-        u[i] = (wheels[i, 0] + wheels[i, 1]) / 2
-        w[i] = (wheels[i, 1] - wheels[i, 0]) / track
+        rows[0, i] = (wheels[i, 0] + wheels[i, 1]) / 2
+        rows[1, i] = (wheels[i, 1] - wheels[i, 0]) / track
         x = x_use[i, 0]
-        x0[i], x1[i] = x, x_use[i, 1]
+        rows[2, i], rows[3, i] = x, x_use[i, 1]
         half = width[i] / 2
         bounds[i, 0], bounds[i, 1] = half - x, half + x
         t = turn[i]
         if corridor:
-            force[i] = t
+            rows[4, i] = t
         else:
-            force[i] = t if t != 0.0 else (follow[i] if wall_lost[i] else -follow[i])
-    return u, w, x0, x1, bounds, force
+            rows[4, i] = t if t != 0.0 else (follow[i] if wall_lost[i] else -follow[i])
+    return rows, bounds
 
 
 @njit(cache=True)
@@ -373,10 +373,11 @@ def command_glue(u, w, psi, omega_p, speed, x_tilde, turn, target, u_d, k, omega
 
     ``u_c = u cos(psi) speed`` (``u`` replaced by ``max(u_d - k |x_tilde|, 0)`` where ``target`` and ``psi != 0``
     with no turn in progress), ``w_c = w + omega_p``; then ``|omega| <= omega_max`` and the wheel speeds' limit
-    (``u`` and ``omega`` scaled together). Returns ``(u_c, w_c, u_s, w_s, saturated)``, each (N,).
+    (``u`` and ``omega`` scaled together). Returns ``(rows, saturated)``: ``rows`` (4, N) holds ``u_c, w_c, u_s, w_s``.
     """
     n = u.shape[0]
-    u_c, w_c, u_s, w_s = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    out = np.empty((4, n))
+    u_c, w_c, u_s, w_s = out[0], out[1], out[2], out[3]
     sat = np.empty(n, dtype=np.bool_)
     for i in range(n):
         ui, p = u[i], psi[i]
@@ -392,4 +393,19 @@ def command_glue(u, w, psi, omega_p, speed, x_tilde, turn, target, u_d, k, omega
         scale = wheel_max / max(peak, 1e-300) if peak > wheel_max else 1.0
         u_c[i], w_c[i], u_s[i], w_s[i] = uc, wc, uc * scale, wl * scale
         sat[i] = (wl != wc) or scale < 1.0
-    return u_c, w_c, u_s, w_s, sat
+    return out, sat
+
+
+@njit(cache=True)
+def info_arrays(x_tilde, phi, used, rejected, relocalised):  # pragma: no cover - compiled
+    """``Command.info``'s ``sonar_state`` (N, 2) (``SonarState.z``) and, as rows of one (3, N) bool array,
+    ``sonar_used``, ``gate_rejected`` and ``relocalised`` (each mask's ``any`` over its two components)."""
+    n = x_tilde.shape[0]
+    z = np.empty((n, 2))
+    masks = np.empty((3, n), dtype=np.bool_)
+    for i in range(n):
+        z[i, 0], z[i, 1] = x_tilde[i], phi[i]
+        masks[0, i] = used[i, 0] or used[i, 1]
+        masks[1, i] = rejected[i, 0] or rejected[i, 1]
+        masks[2, i] = relocalised[i, 0] or relocalised[i, 1]
+    return z, masks

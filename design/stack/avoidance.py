@@ -69,11 +69,16 @@ POLICIES = ("free-space", "legacy")
 BACKENDS = ("compiled", "reference")
 
 
+_KERNELS: list[Any] = []
+
+
 def _avoidance_kernels() -> Any:
     """The compiled period (imported on first use: numba loads only when an avoidance runs compiled)."""
-    from . import _avoidance_kernels as k
+    if not _KERNELS:
+        from . import _avoidance_kernels as k
 
-    return k
+        _KERNELS.append(k)
+    return _KERNELS[0]
 
 
 def force_magnitude(d: np.ndarray, gains: GainSet) -> np.ndarray:

@@ -25,7 +25,7 @@ from corridornav.analysis.gains import GainSet
 from corridornav.analysis.law import commands
 
 from ..robot import RobotProfile
-from ._kernels import avoidance_inputs, command_glue, law_commands
+from ._kernels import avoidance_inputs, command_glue, info_arrays, law_commands
 from .avoidance import Avoidance, AvoidanceSettings
 from .estimator import ESTIMATORS, Estimate, Estimator, EstimatorSettings, settings_from_kwargs
 from .fuzzy import FuzzyCovariance
@@ -203,7 +203,7 @@ class Controller:
             u_c = self._speed(u, x_use, av, est)
             w_c = w + av["omega_p"]
             u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
-        info = self._info(est, x_use, av, u_c, w_c, obs)
+        info = self._info(est, x_use, av, u_c, w_c, obs, compiled)
         if self.record:
             self.history.append({"t": float(obs.t), "u": u_s.copy(), "omega": w_s.copy(), "saturated": sat.copy(), **info})
         return Command(u=u_s, omega=w_s, saturated=sat, info=info)
@@ -240,9 +240,10 @@ class Controller:
         """:meth:`_speed`, ``w + omega_p`` and :func:`.saturate` in one numba pass (:func:`._kernels.command_glue`)."""
         g, robot, st = self.gains, self.robot, self.avoid.settings
         target = st.target_speed and st.policy == "free-space" and self.mode is Mode.CORRIDOR
-        return command_glue(np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(w, dtype=float), av["psi"],
-                            av["omega_p"], av["speed"], np.ascontiguousarray(x[:, 0]), np.asarray(est.turn, dtype=float),
-                            target, g.u_d, g.k, robot.omega_max, robot.track_width / 2, robot.wheel_speed_max)
+        out, sat = command_glue(np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(w, dtype=float), av["psi"],
+                                av["omega_p"], av["speed"], np.ascontiguousarray(x[:, 0]), np.asarray(est.turn, dtype=float),
+                                target, g.u_d, g.k, robot.omega_max, robot.track_width / 2, robot.wheel_speed_max)
+        return out[0], out[1], out[2], out[3], sat
 
     def _avoidance(self, r: np.ndarray, x_use: np.ndarray, est: Estimate, obs: Observation, dt: float,
                    compiled: bool = False) -> dict[str, np.ndarray]:
@@ -255,9 +256,10 @@ class Controller:
         wheels = obs.wheel_speeds
         if compiled and type(wheels) is np.ndarray and wheels.dtype == np.float64 and wheels.shape == (n, 2):
             corridor = self.mode is Mode.CORRIDOR
-            u_m, w_m, x0, x1, bounds_c, force_c = avoidance_inputs(
+            rows, bounds_c = avoidance_inputs(
                 wheels, x_use, np.asarray(est.turn, dtype=float), np.asarray(est.wall_lost, dtype=bool),
                 np.asarray(est.follow, dtype=float), corridor, self.estimator_obj._width, self.robot.track_width)
+            u_m, w_m, x0, x1, force_c = rows[0], rows[1], rows[2], rows[3], rows[4]
             if corridor:
                 return self.avoid.step(r, x0, dt, None, motion=(u_m, w_m), force=force_c, bounds=bounds_c, heading=x1)
             return self.avoid.step(r, x0, dt, force_c, motion=(u_m, w_m), force=force_c)
@@ -279,12 +281,19 @@ class Controller:
         return self.avoid.step(r, x_use[:, 0], dt, prefer, motion=(u_m, w_m), force=force, bounds=bounds, heading=heading)
 
     def _info(self, est: Estimate, x_use: np.ndarray, av: dict[str, np.ndarray], u_c: np.ndarray, w_c: np.ndarray,
-              obs: Observation) -> dict[str, Any]:
+              obs: Observation, compiled: bool = False) -> dict[str, Any]:
         s = est.sonar
+        if compiled and all(type(m) is np.ndarray and m.dtype == np.bool_ and m.shape == (self.n, 2)
+                            for m in (est.used, est.rejected, est.relocalised)):
+            z, masks = info_arrays(np.asarray(s.x_tilde, dtype=float), np.asarray(s.phi, dtype=float), est.used,
+                                   est.rejected, est.relocalised)
+            used, rejected, reloc = masks[0], masks[1], masks[2]
+        else:
+            z, used, rejected, reloc = s.z, est.used.any(axis=1), est.rejected.any(axis=1), est.relocalised.any(axis=1)
         info: dict[str, Any] = {
-            "state_estimate": est.x, "covariance": est.P, "state_used": x_use, "sonar_state": s.z, "sonar_valid": s.valid,
-            "sonar_used": est.used.any(axis=1), "gate_rejected": est.rejected.any(axis=1),
-            "relocalised": est.relocalised.any(axis=1), "corner_switch": est.switched, "turn": est.turn,
+            "state_estimate": est.x, "covariance": est.P, "state_used": x_use, "sonar_state": z, "sonar_valid": s.valid,
+            "sonar_used": used, "gate_rejected": rejected,
+            "relocalised": reloc, "corner_switch": est.switched, "turn": est.turn,
             "follow": est.follow, "wall_lost": est.wall_lost,
             "odometry_state": est.x_odo, "d_left": s.d_left, "d_right": s.d_right, "diff": s.diff, "r1": est.r1, "r2": est.r2,
             "weight_sonar": est.weight_sonar, "u_command": u_c, "omega_command": w_c, **av,
