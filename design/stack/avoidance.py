@@ -193,7 +193,9 @@ class AvoidanceSettings:
         ``free-space``: while ``psi != 0`` the :class:`~corridornav.design.stack.controller.Controller`
         drives at the speed along the rotated target, ``max(u_d - k |x_tilde|, 0) cos(psi)``,
         instead of eq. (9)'s ``u`` (which carries ``cos(phi)``, zero once an obstacle has turned the
-        robot 90 deg from the corridor). Default False (measured: docs/controller.md).
+        robot 90 deg from the corridor); in corridor mode, about an obstacle only (not a corner's or
+        junction's turn). Default True since the campaign draws ten layouts per map (measured:
+        docs/controller.md, "Speed along the rotated target").
     backend : {"compiled", "reference"}
         ``"compiled"`` (default): :meth:`Avoidance.step` runs as numba stages over the robots
         (:mod:`._avoidance_kernels`); ``"reference"``: the numpy implementation below, the kernels' oracle (the two
@@ -223,7 +225,7 @@ class AvoidanceSettings:
     contact_lateral: float = 0.15
     contact_angle_margin: float = math.radians(5.0)
     keep_near: bool = True
-    target_speed: bool = False
+    target_speed: bool = True
     backend: str = "compiled"
 
     def __post_init__(self) -> None:

@@ -443,7 +443,7 @@ def test_wall_contact_closes_the_gap_beside_a_cabinet_against_the_wall():
 
 @pytest.mark.parametrize("on", [True, False])
 def test_target_speed_drives_a_robot_turned_across_the_corridor(paper, pioneer, on):
-    """Option target_speed (off by default): while psi != 0, u follows the rotated target, not eq. (9)'s cos(phi)."""
+    """Option target_speed (on by default): while psi != 0, u follows the rotated target, not eq. (9)'s cos(phi)."""
     from types import SimpleNamespace
 
     from corridornav.design.stack.controller import Controller

@@ -264,10 +264,10 @@ def test_compiled_avoidance_equals_reference_over_whole_runs(pioneer, scenario, 
         assert any(np.any(h["f_t"] > 0) for h in ca.history), f"{scenario}: the avoidance never pushed"
 
 
-STACK_RUNS = [("cluttered", 0, {}), ("cluttered", 1, {"avoidance": AvoidanceSettings(target_speed=True)}),
+STACK_RUNS = [("cluttered", 0, {}), ("cluttered", 1, {"avoidance": AvoidanceSettings(target_speed=False)}),
               ("paper-wall-following", 2, {}), ("wall-left-gaps", 1, {}), ("t-junction", 0, {}),
               ("t-junction", 1, {"avoidance": AvoidanceSettings(target_speed=True)}),
-              ("l-turn", 0, {"avoidance": AvoidanceSettings(target_speed=True)}),
+              ("l-turn", 0, {"avoidance": AvoidanceSettings(target_speed=False)}),
               ("l-turn", 3, {"avoidance": False}), ("paper-corridor", 1, {"state_source": "true"})]
 
 
@@ -283,7 +283,7 @@ def test_compiled_period_equals_reference_over_whole_runs(pioneer, scenario, see
         assert any(np.any(h["psi"] != 0) for h in ca.history), f"{scenario}: the avoidance never turned"
 
 
-@pytest.mark.parametrize("mode,d_wall,kw", [("corridor", None, {}), ("corridor", None, {"target_speed": True}),
+@pytest.mark.parametrize("mode,d_wall,kw", [("corridor", None, {}), ("corridor", None, {"target_speed": False}),
                                             ("wall-right", 0.5, {}), ("wall-left", 0.6, {"policy": "legacy"})])
 def test_controller_period_equal_on_random_scenes(pioneer, mode, d_wall, kw):
     """The deployed Controller on the random scenes, limits low enough to saturate: commands and every info field."""
