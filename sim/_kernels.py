@@ -30,22 +30,32 @@ _EPS = 1e-12
 PARALLEL_MIN = 64
 
 
+#: Slack (m) of the cheap pre-tests over the exact tests they stand in front of: a pre-test only rejects what the
+#: exact test would reject too (rounding at map scale is ~1e-13 m), so culling never changes a result bit.
+_SLACK = 1e-7
+#: Angular slack (rad) of a transducer's wedge beyond the widest ray it casts.
+_WEDGE_SLACK = 1e-6
+#: Robots per chunk of the multi-threaded kernels' scratch buffers (allocated once per chunk, not per robot).
+_CHUNKS = 64
+
+
 @njit(cache=True, fastmath=False, inline="always")
-def _ray_hit(ox, oy, dx, dy, tmax, segs, circs):
+def _ray_hit(ox, oy, dx, dy, tmax, edges, circs):
     """Nearest hit along one ray: (t, nx, ny, kind, index); t = inf when nothing within tmax.
 
-    The normal ``(nx, ny)`` is the unit surface normal facing the ray origin. ``kind`` 0 wall, 1 circle.
+    ``edges`` (M, 4) are the wall segments as ``x1, y1, x2 - x1, y2 - y1`` (:func:`_edges`). The normal ``(nx, ny)``
+    is the unit surface normal facing the ray origin. ``kind`` 0 wall, 1 circle.
     """
     best = math.inf
     bnx = 0.0
     bny = 0.0
     kind = -1
     idx = -1
-    for m in range(segs.shape[0]):
-        x1 = segs[m, 0]
-        y1 = segs[m, 1]
-        ex = segs[m, 2] - x1
-        ey = segs[m, 3] - y1
+    for m in range(edges.shape[0]):
+        x1 = edges[m, 0]
+        y1 = edges[m, 1]
+        ex = edges[m, 2]
+        ey = edges[m, 3]
         den = dx * ey - dy * ex
         if abs(den) < _EPS:
             continue
@@ -101,13 +111,26 @@ def _ray_hit(ox, oy, dx, dy, tmax, segs, circs):
 
 
 @njit(cache=True)
+def _edges(segs):
+    """Segments ``x1, y1, x2, y2`` (M, 4) as the ray cast's edges ``x1, y1, x2 - x1, y2 - y1`` (M, 4)."""
+    out = np.empty((segs.shape[0], 4))
+    for m in range(segs.shape[0]):
+        out[m, 0] = segs[m, 0]
+        out[m, 1] = segs[m, 1]
+        out[m, 2] = segs[m, 2] - segs[m, 0]
+        out[m, 3] = segs[m, 3] - segs[m, 1]
+    return out
+
+
+@njit(cache=True)
 def cast_rays(origins, dirs, tmax, segs, circs):
     """Nearest hit of each ray. Returns ``t`` (R,) (inf: no hit within tmax) and normals (R, 2)."""
     R = origins.shape[0]
     t = np.empty(R)
     nrm = np.zeros((R, 2))
+    edges = _edges(segs)
     for i in range(R):
-        tt, nx, ny, _, _ = _ray_hit(origins[i, 0], origins[i, 1], dirs[i, 0], dirs[i, 1], tmax, segs, circs)
+        tt, nx, ny, _, _ = _ray_hit(origins[i, 0], origins[i, 1], dirs[i, 0], dirs[i, 1], tmax, edges, circs)
         t[i] = tt
         nrm[i, 0] = nx
         nrm[i, 1] = ny
@@ -115,46 +138,11 @@ def cast_rays(origins, dirs, tmax, segs, circs):
 
 
 @njit(cache=True, inline="always")
-def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_valid, multipath, out):
-    F = tr_pose.shape[0]
-    nr = offsets.shape[0]
-    if F == 0:
-        return
-    cx, cy, lim = _cull_disc(i, poses, tr_pose, range_max)
-    segs, circs = _cull_surfaces(cx, cy, lim, segs_all, circs_all)
-    for f in range(F):
-        x = poses[i, f, 0]
-        y = poses[i, f, 1]
-        th = poses[i, f, 2]
-        c = math.cos(th)
-        s = math.sin(th)
-        ox = x + c * tr_pose[f, 0] - s * tr_pose[f, 1]
-        oy = y + s * tr_pose[f, 0] + c * tr_pose[f, 1]
-        ax = th + tr_pose[f, 2]
-        axx = math.cos(ax)
-        axy = math.sin(ax)
-        best = math.inf
-        for j in range(nr):
-            a = ax + offsets[j]
-            dx = math.cos(a)
-            dy = math.sin(a)
-            t, nx, ny, kind, _ = _ray_hit(ox, oy, dx, dy, range_max, segs, circs)
-            # specular limit: the surface normal must lie within validity_angle of the axis
-            if kind >= 0 and t < best and -(nx * axx + ny * axy) >= cos_valid:
-                best = t
-        if best == math.inf and multipath:
-            t1, nx, ny, kind, _ = _ray_hit(ox, oy, axx, axy, range_max, segs, circs)
-            if kind >= 0:
-                # mirror the axis ray at the surface and look for a surface that sends it back
-                dot = axx * nx + axy * ny
-                rx = axx - 2.0 * dot * nx
-                ry = axy - 2.0 * dot * ny
-                hx = ox + t1 * axx + 1e-6 * rx
-                hy = oy + t1 * axy + 1e-6 * ry
-                t2, mx, my, kind2, _ = _ray_hit(hx, hy, rx, ry, range_max - t1, segs, circs)
-                if kind2 >= 0 and -(mx * rx + my * ry) >= cos_valid:
-                    best = t1 + t2
-        out[i, f] = best
+def _box_gap(px, py, x1, y1, x2, y2):
+    """A lower bound of the distance from ``(px, py)`` to the segment: the larger axis gap to its bounding box (m)."""
+    gx = max(min(x1, x2) - px, px - max(x1, x2), 0.0)
+    gy = max(min(y1, y2) - py, py - max(y1, y2), 0.0)
+    return max(gx, gy)
 
 
 @njit(cache=True, inline="always")
@@ -176,40 +164,143 @@ def _cull_disc(i, poses, tr_pose, range_max):
 
 
 @njit(cache=True, inline="always")
-def _cull_surfaces(cx, cy, lim, segs_all, circs_all):
-    """Segments and circles within ``lim`` of ``(cx, cy)`` (copies, in map order): what a ring can echo from in one
-    period. One pass: each distance is computed once, into buffers of the map's size."""
-    segs = np.empty((segs_all.shape[0], 4))
+def _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf):
+    """Segments (as edges, :func:`_edges`) and circles within ``lim`` of ``(cx, cy)``, in map order, into the
+    buffers ``ebuf`` (M, 4) and ``cbuf`` (K, 3): what a ring can echo from in one period. Returns the two counts.
+
+    A bounding-box gap beyond ``lim`` (plus :data:`_SLACK`) rejects a surface before its exact distance is computed.
+    """
     ms = 0
     for j in range(segs_all.shape[0]):
-        if seg_point_dist_nb(cx, cy, segs_all[j, 0], segs_all[j, 1], segs_all[j, 2], segs_all[j, 3]) <= lim:
-            segs[ms, :] = segs_all[j, :]
+        x1 = segs_all[j, 0]
+        y1 = segs_all[j, 1]
+        x2 = segs_all[j, 2]
+        y2 = segs_all[j, 3]
+        if _box_gap(cx, cy, x1, y1, x2, y2) > lim + _SLACK:
+            continue
+        if seg_point_dist_nb(cx, cy, x1, y1, x2, y2) <= lim:
+            ebuf[ms, 0] = x1
+            ebuf[ms, 1] = y1
+            ebuf[ms, 2] = x2 - x1
+            ebuf[ms, 3] = y2 - y1
             ms += 1
-    circs = np.empty((circs_all.shape[0], 3))
     mc = 0
     for j in range(circs_all.shape[0]):
-        if math.hypot(circs_all[j, 0] - cx, circs_all[j, 1] - cy) - circs_all[j, 2] <= lim:
-            circs[mc, :] = circs_all[j, :]
+        qx = circs_all[j, 0] - cx
+        qy = circs_all[j, 1] - cy
+        if max(abs(qx), abs(qy)) - circs_all[j, 2] > lim + _SLACK:
+            continue
+        if math.hypot(qx, qy) - circs_all[j, 2] <= lim:
+            cbuf[mc, 0] = circs_all[j, 0]
+            cbuf[mc, 1] = circs_all[j, 1]
+            cbuf[mc, 2] = circs_all[j, 2]
             mc += 1
-    return segs[:ms], circs[:mc]
+    return ms, mc
 
 
 @njit(cache=True, inline="always")
-def _cull(cx, cy, lim, segs_all, circs_all, verts_all, vang_all, vcnt_all):
-    """Surfaces and vertices within ``lim`` of ``(cx, cy)`` (copies, in map order)."""
-    segs, circs = _cull_surfaces(cx, cy, lim, segs_all, circs_all)
-    nv = verts_all.shape[0]
-    verts = np.empty((nv, 2))
-    vang = np.empty((nv, vang_all.shape[1]))
-    vcnt = np.empty(nv, dtype=np.int64)
+def _cull_vertices(cx, cy, lim, verts_all, vbuf):
+    """Indices of the vertices within ``lim`` of ``(cx, cy)`` (in map order) into ``vbuf`` (V,); the count."""
     mv = 0
-    for j in range(nv):
-        if math.hypot(verts_all[j, 0] - cx, verts_all[j, 1] - cy) <= lim:
-            verts[mv, :] = verts_all[j, :]
-            vang[mv, :] = vang_all[j, :]
-            vcnt[mv] = vcnt_all[j]
+    for j in range(verts_all.shape[0]):
+        qx = verts_all[j, 0] - cx
+        qy = verts_all[j, 1] - cy
+        if max(abs(qx), abs(qy)) > lim + _SLACK:
+            continue
+        if math.hypot(qx, qy) <= lim:
+            vbuf[mv] = j
             mv += 1
-    return segs, circs, verts[:mv], vang[:mv], vcnt[:mv]
+    return mv
+
+
+@njit(cache=True, inline="always")
+def _wedge_edges(ox, oy, axx, axy, cw, sw, edges, wbuf):
+    """The edges a ray from ``(ox, oy)`` within the wedge ``axis +- a`` can hit, in order, into ``wbuf``; the count.
+
+    ``(axx, axy)`` is the unit axis, ``cw, sw`` the cosine and sine of the wedge's half-angle ``a < pi / 2``. An
+    edge is left out when both its ends lie beyond one of the wedge's boundary lines or behind the origin (by more
+    than :data:`_SLACK`): then no ray of the wedge meets it, whatever the rounding.
+    """
+    lx = axx * cw - axy * sw  # the left boundary (axis turned by +a)
+    ly = axy * cw + axx * sw
+    rx = axx * cw + axy * sw  # the right boundary (axis turned by -a)
+    ry = axy * cw - axx * sw
+    mw = 0
+    for m in range(edges.shape[0]):
+        px = edges[m, 0] - ox
+        py = edges[m, 1] - oy
+        qx = px + edges[m, 2]
+        qy = py + edges[m, 3]
+        if lx * py - ly * px > _SLACK and lx * qy - ly * qx > _SLACK:
+            continue
+        if rx * py - ry * px < -_SLACK and rx * qy - ry * qx < -_SLACK:
+            continue
+        if axx * px + axy * py < -_SLACK and axx * qx + axy * qy < -_SLACK:
+            continue
+        wbuf[mw, 0] = edges[m, 0]
+        wbuf[mw, 1] = edges[m, 1]
+        wbuf[mw, 2] = edges[m, 2]
+        wbuf[mw, 3] = edges[m, 3]
+        mw += 1
+    return mw
+
+
+@njit(cache=True, inline="always")
+def _outside_wedge(qx, qy, axx, axy, cw, sw):
+    """Whether the point ``(qx, qy)`` (relative to the origin) lies outside the wedge ``axis +- a`` by > _SLACK."""
+    if axx * qx + axy * qy < -_SLACK:
+        return True
+    if (axx * cw - axy * sw) * qy - (axy * cw + axx * sw) * qx > _SLACK:
+        return True
+    return (axx * cw + axy * sw) * qy - (axy * cw - axx * sw) * qx < -_SLACK
+
+
+@njit(cache=True, inline="always")
+def _half_angle(offsets, cone):
+    """The wedge half-angle of a transducer casting rays at ``offsets`` within a cone of half-angle ``cone`` (rad),
+    and whether it is narrow enough (< 80 deg) to cull by."""
+    a = cone
+    for j in range(offsets.shape[0]):
+        a = max(a, abs(offsets[j]))
+    a += _WEDGE_SLACK
+    return math.cos(a), math.sin(a), a < 1.4
+
+
+@njit(cache=True, inline="always")
+def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf):
+    F = tr_pose.shape[0]
+    nr = offsets.shape[0]
+    if F == 0:
+        return
+    cx, cy, lim = _cull_disc(i, poses, tr_pose, range_max)
+    ms, mc = _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf)
+    segs = ebuf[:ms]
+    circs = cbuf[:mc]
+    cw, sw, narrow = _half_angle(offsets, 0.0)
+    for f in range(F):
+        x = poses[i, f, 0]
+        y = poses[i, f, 1]
+        th = poses[i, f, 2]
+        c = math.cos(th)
+        s = math.sin(th)
+        ox = x + c * tr_pose[f, 0] - s * tr_pose[f, 1]
+        oy = y + s * tr_pose[f, 0] + c * tr_pose[f, 1]
+        ax = th + tr_pose[f, 2]
+        axx = math.cos(ax)
+        axy = math.sin(ax)
+        wsegs = wbuf[:_wedge_edges(ox, oy, axx, axy, cw, sw, segs, wbuf)] if narrow else segs
+        best = math.inf
+        for j in range(nr):
+            a = ax + offsets[j]
+            dx = math.cos(a)
+            dy = math.sin(a)
+            t, nx, ny, kind, _ = _ray_hit(ox, oy, dx, dy, range_max, wsegs, circs)
+            # specular limit: the surface normal must lie within validity_angle of the axis
+            if kind >= 0 and t < best and -(nx * axx + ny * axy) >= cos_valid:
+                best = t
+        if best == math.inf and multipath:
+            best = _bounce(ox, oy, axx, axy, range_max, segs, circs, cos_valid)
+        out[i, f] = best
 
 
 @njit(cache=True, inline="always")
@@ -241,22 +332,82 @@ def _vertex_kind(vx, vy, ox, oy, vang, vcnt, j):
 
 
 @njit(cache=True, inline="always")
-def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, vang_all, vcnt_all, prm, multipath,
-                    u_edge, out):
-    """One robot's transducers in the physical model (see :mod:`.sonar`); ``prm`` as in :func:`sonar_ranges_phys`."""
-    F = tr_pose.shape[0]
-    if F == 0:
-        return
+def _planes(ox, oy, ax, offsets, range_max, cos_ray, wsegs, circs):
+    """Nearest plane echo of the cone's rays (each ray against its own incidence), or inf."""
+    best = math.inf
+    for j in range(offsets.shape[0]):
+        dx = math.cos(ax + offsets[j])
+        dy = math.sin(ax + offsets[j])
+        t, nx, ny, kind, _ = _ray_hit(ox, oy, dx, dy, range_max, wsegs, circs)
+        if kind == 0 and t < best and -(nx * dx + ny * dy) >= cos_ray:
+            best = t
+    return best
+
+
+@njit(cache=True, inline="always")
+def _cylinders(ox, oy, axx, axy, best, range_max, cos_cyl, segs, circs):
+    """``best`` lowered to the nearest cylinder's specular point in sight whose direction is accepted."""
+    for k in range(circs.shape[0]):
+        qx = circs[k, 0] - ox
+        qy = circs[k, 1] - oy
+        dc = math.hypot(qx, qy)
+        r = dc - circs[k, 2]
+        if r <= 0.0 or r >= best or r > range_max or (qx * axx + qy * axy) < cos_cyl * dc:
+            continue
+        t, _, _, _, _ = _ray_hit(ox, oy, qx / dc, qy / dc, range_max, segs, circs)
+        if t >= r - 1e-6 * max(1.0, r):
+            best = r
+    return best
+
+
+@njit(cache=True, inline="always")
+def _vertices(ox, oy, axx, axy, cw, sw, narrow, best, prm, u, vidx, verts, vang, vcnt, wsegs, circs):
+    """``best`` lowered to the nearest vertex echo in the cone: concave corners retro-reflect, convex edges diffract
+    (weaker, nearer: seen when the ping's uniform ``u`` is below their detection probability). ``narrow``: the
+    wedge ``cw, sw`` (:func:`_half_angle`) pre-tests the vertices; ``vidx`` the indices of those in reach."""
     range_max = prm[0]
-    cos_ray = prm[1]
-    cos_valid = prm[2]
     cos_cone = prm[3]
-    cos_cyl = prm[4]
     edge_range = prm[5]
     edge_full = prm[6]
     edge_p = prm[7]
+    for q in range(vidx.shape[0]):
+        j = vidx[q]
+        qx = verts[j, 0] - ox
+        qy = verts[j, 1] - oy
+        if narrow and _outside_wedge(qx, qy, axx, axy, cw, sw):
+            continue  # the exact cone test below would reject it too
+        r = math.hypot(qx, qy)
+        if r < 1e-9 or r >= best or r > range_max or (qx * axx + qy * axy) < cos_cone * r:
+            continue
+        kind = _vertex_kind(verts[j, 0], verts[j, 1], ox, oy, vang, vcnt, j)
+        if kind == 0:
+            continue
+        if kind == 2:
+            p = edge_p if r <= edge_full else edge_p * max(0.0, (edge_range - r) / (edge_range - edge_full))
+            if not u < p:
+                continue
+        t, _, _, _, _ = _ray_hit(ox, oy, qx / r, qy / r, range_max, wsegs, circs)
+        if t >= r - 1e-6 * max(1.0, r):
+            best = r
+    return best
+
+
+@njit(cache=True, inline="always")
+def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, vang_all, vcnt_all, prm, multipath,
+                    u_edge, out, bufs):
+    """One robot's transducers in the physical model (see :mod:`.sonar`); ``prm`` as in :func:`sonar_ranges_phys`,
+    ``bufs`` the scratch buffers of :func:`_phys_buffers`."""
+    F = tr_pose.shape[0]
+    if F == 0:
+        return
+    ebuf, cbuf, wbuf, vbuf = bufs
+    range_max = prm[0]
     cx, cy, lim = _cull_disc(i, poses, tr_pose, range_max)
-    segs, circs, verts, vang, vcnt = _cull(cx, cy, lim, segs_all, circs_all, verts_all, vang_all, vcnt_all)
+    ms, mc = _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf)
+    vidx = vbuf[:_cull_vertices(cx, cy, lim, verts_all, vbuf)]
+    segs = ebuf[:ms]
+    circs = cbuf[:mc]
+    cw, sw, narrow = _half_angle(offsets, math.acos(min(1.0, max(-1.0, prm[3]))))
     for f in range(F):
         c = math.cos(poses[i, f, 2])
         s = math.sin(poses[i, f, 2])
@@ -265,44 +416,15 @@ def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, 
         ax = poses[i, f, 2] + tr_pose[f, 2]
         axx = math.cos(ax)
         axy = math.sin(ax)
-        best = math.inf
-        # planes: each ray of the cone against its own incidence
-        for j in range(offsets.shape[0]):
-            dx = math.cos(ax + offsets[j])
-            dy = math.sin(ax + offsets[j])
-            t, nx, ny, kind, _ = _ray_hit(ox, oy, dx, dy, range_max, segs, circs)
-            if kind == 0 and t < best and -(nx * dx + ny * dy) >= cos_ray:
-                best = t
-        # cylinders: the specular point (nearest point of the circle), when its direction is accepted
-        for k in range(circs.shape[0]):
-            qx = circs[k, 0] - ox
-            qy = circs[k, 1] - oy
-            dc = math.hypot(qx, qy)
-            r = dc - circs[k, 2]
-            if r <= 0.0 or r >= best or r > range_max or (qx * axx + qy * axy) < cos_cyl * dc:
-                continue
-            t, _, _, _, _ = _ray_hit(ox, oy, qx / dc, qy / dc, range_max, segs, circs)
-            if t >= r - 1e-6 * max(1.0, r):
-                best = r
-        # vertices inside the cone: concave corners retro-reflect, convex edges diffract (weaker, nearer)
-        for j in range(verts.shape[0]):
-            qx = verts[j, 0] - ox
-            qy = verts[j, 1] - oy
-            r = math.hypot(qx, qy)
-            if r < 1e-9 or r >= best or r > range_max or (qx * axx + qy * axy) < cos_cone * r:
-                continue
-            kind = _vertex_kind(verts[j, 0], verts[j, 1], ox, oy, vang, vcnt, j)
-            if kind == 0:
-                continue
-            if kind == 2:
-                p = edge_p if r <= edge_full else edge_p * max(0.0, (edge_range - r) / (edge_range - edge_full))
-                if not u_edge[i, f] < p:
-                    continue
-            t, _, _, _, _ = _ray_hit(ox, oy, qx / r, qy / r, range_max, segs, circs)
-            if t >= r - 1e-6 * max(1.0, r):
-                best = r
+        # the plane rays and the vertices' lines of sight lie in the cone: only the edges in its wedge can meet them
+        wsegs = wbuf[:_wedge_edges(ox, oy, axx, axy, cw, sw, segs, wbuf)] if narrow else segs
+        best = _planes(ox, oy, ax, offsets, range_max, prm[1], wsegs, circs)
+        # cylinders are accepted wider than the cone (cos_cylinder): their lines of sight against every edge
+        best = _cylinders(ox, oy, axx, axy, best, range_max, prm[4], segs, circs)
+        best = _vertices(ox, oy, axx, axy, cw, sw, narrow, best, prm, u_edge[i, f], vidx, verts_all, vang_all, vcnt_all,
+                         wsegs, circs)
         if best == math.inf and multipath:
-            best = _bounce(ox, oy, axx, axy, range_max, segs, circs, cos_valid)
+            best = _bounce(ox, oy, axx, axy, range_max, segs, circs, prm[2])
         out[i, f] = best
 
 
@@ -323,19 +445,33 @@ def _bounce(ox, oy, axx, axy, range_max, segs, circs, cos_valid):
     return math.inf
 
 
+@njit(cache=True, inline="always")
+def _phys_buffers(segs, circs, verts):
+    """Scratch buffers of :func:`_sonar_phys_one` for a map (edges, circles, wedge edges, vertex indices), allocated
+    once per batch (serial) or per chunk of robots (multi-threaded)."""
+    m = segs.shape[0]
+    return np.empty((m, 4)), np.empty((circs.shape[0], 3)), np.empty((m, 4)), np.empty(verts.shape[0], dtype=np.int64)
+
+
 @njit(cache=True)
 def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
+    bufs = _phys_buffers(segs, circs, verts)
     for i in range(poses.shape[0]):
-        _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out)
+        _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out, bufs)
     return out
 
 
 @njit(cache=True, parallel=True)
 def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
-    out = np.empty((poses.shape[0], tr_pose.shape[0]))
-    for i in prange(poses.shape[0]):
-        _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out)
+    n = poses.shape[0]
+    out = np.empty((n, tr_pose.shape[0]))
+    nch = min(n, _CHUNKS)
+    for c in prange(nch):
+        bufs = _phys_buffers(segs, circs, verts)
+        for i in range(c * n // nch, (c + 1) * n // nch):
+            _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out,
+                            bufs)
     return out
 
 
@@ -360,6 +496,13 @@ def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, p
     Returns
     -------
     out : (N, F) range; ``inf`` for no echo within range_max.
+
+    Notes
+    -----
+    Per robot the surfaces within reach of the period are culled once (:func:`_cull_disc`), per transducer the edges
+    outside its cone's wedge (:func:`_wedge_edges`); both pre-tests reject only what the exact tests reject, so the
+    ranges are those of casting every ray against the whole map (``tests/sim/test_kernels.py`` checks it bit for bit
+    against that reference).
     """
     f = _sonar_phys_parallel if poses.shape[0] >= PARALLEL_MIN else _sonar_phys_serial
     return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge)
@@ -368,16 +511,21 @@ def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, p
 @njit(cache=True)
 def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
+    ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
     for i in range(poses.shape[0]):
-        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out)
+        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf)
     return out
 
 
 @njit(cache=True, parallel=True)
 def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
-    out = np.empty((poses.shape[0], tr_pose.shape[0]))
-    for i in prange(poses.shape[0]):
-        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out)
+    n = poses.shape[0]
+    out = np.empty((n, tr_pose.shape[0]))
+    nch = min(n, _CHUNKS)
+    for c in prange(nch):
+        ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
+        for i in range(c * n // nch, (c + 1) * n // nch):
+            _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf)
     return out
 
 
