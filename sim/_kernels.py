@@ -22,7 +22,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 from numba import njit, prange
 
-from .geometry import footprint_clearance_nb, point_clearance_nb, seg_point_dist_nb
+from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb, seg_point_dist_nb
 
 _EPS = 1e-12
 
@@ -30,9 +30,9 @@ _EPS = 1e-12
 PARALLEL_MIN = 64
 
 
-#: Slack (m) of the cheap pre-tests over the exact tests they stand in front of: a pre-test only rejects what the
-#: exact test would reject too (rounding at map scale is ~1e-13 m), so culling never changes a result bit.
-_SLACK = 1e-7
+#: Slack (m) of the cheap pre-tests over the exact tests they stand in front of (:data:`.geometry.BOX_SLACK`): a
+#: pre-test only rejects what the exact test would reject too, so culling never changes a result bit.
+_SLACK = BOX_SLACK
 #: Angular slack (rad) of a transducer's wedge beyond the widest ray it casts.
 _WEDGE_SLACK = 1e-6
 #: Robots per chunk of the multi-threaded kernels' scratch buffers (allocated once per chunk, not per robot).
@@ -138,14 +138,6 @@ def cast_rays(origins, dirs, tmax, segs, circs):
 
 
 @njit(cache=True, inline="always")
-def _box_gap(px, py, x1, y1, x2, y2):
-    """A lower bound of the distance from ``(px, py)`` to the segment: the larger axis gap to its bounding box (m)."""
-    gx = max(min(x1, x2) - px, px - max(x1, x2), 0.0)
-    gy = max(min(y1, y2) - py, py - max(y1, y2), 0.0)
-    return max(gx, gy)
-
-
-@njit(cache=True, inline="always")
 def _cull_disc(i, poses, tr_pose, range_max):
     """Centre and radius of the disc outside which no surface can echo for robot ``i`` this period.
 
@@ -176,7 +168,7 @@ def _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf):
         y1 = segs_all[j, 1]
         x2 = segs_all[j, 2]
         y2 = segs_all[j, 3]
-        if _box_gap(cx, cy, x1, y1, x2, y2) > lim + _SLACK:
+        if box_gap_nb(cx, cy, x1, y1, x2, y2) > lim + _SLACK:
             continue
         if seg_point_dist_nb(cx, cy, x1, y1, x2, y2) <= lim:
             ebuf[ms, 0] = x1
@@ -571,7 +563,8 @@ def clearances(points, segs, circs):
 
 
 @njit(cache=True, inline="always")
-def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
+def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
+               work):
     F = fire_sub.shape[0]
     h = params[0]
     acc = params[1]
@@ -608,7 +601,6 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
     g_r = gains_w[i, 1]
     w_bound = (abs(g_r - g_l) * su + (abs(g_l) + abs(g_r)) * sw * hb) / tb
     travel = (max(abs(g_l), abs(g_r)) * su + w_bound * rad) * h * n_sub
-    work = np.empty((foot.shape[0], 2))
     d0 = footprint_clearance_nb(x, y, th, foot, rad, segs, circs, work)
     clear_min[i] = d0
     check = d0 <= 1.25 * travel + guard
@@ -673,14 +665,21 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
 
 @njit(cache=True)
 def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
+    work = np.empty((foot.shape[0], 2))
     for i in range(state.shape[0]):
-        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
+        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
+                   work)
 
 
 @njit(cache=True, parallel=True)
 def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
-    for i in prange(state.shape[0]):
-        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
+    n = state.shape[0]
+    nch = min(n, _CHUNKS)
+    for c in prange(nch):
+        work = np.empty((foot.shape[0], 2))  # the footprint placed, one per chunk of robots
+        for i in range(c * n // nch, (c + 1) * n // nch):
+            _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
+                       clear_min, hit, work)
 
 
 def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,

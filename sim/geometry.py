@@ -23,6 +23,8 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "BOX_SLACK",
+    "box_gap_nb",
     "footprint_clearance_nb",
     "footprint_clearances",
     "footprint_surface_distances",
@@ -55,6 +57,19 @@ def seg_point_dist_nb(px, py, x1, y1, x2, y2):
         elif u > 1.0:
             u = 1.0
     return math.hypot(wx - u * ex, wy - u * ey)
+
+
+#: Slack (m) of the bounding-box pre-tests over the exact distance tests they stand in front of: a pre-test only
+#: rejects what the exact test would reject too (rounding at map scale is ~1e-13 m), so no result bit changes.
+BOX_SLACK = 1e-7
+
+
+@njit(cache=True, inline="always")
+def box_gap_nb(px, py, x1, y1, x2, y2):
+    """A lower bound of the distance from ``(px, py)`` to the segment: the larger axis gap to its bounding box (m)."""
+    gx = max(min(x1, x2) - px, px - max(x1, x2), 0.0)
+    gy = max(min(y1, y2) - py, py - max(y1, y2), 0.0)
+    return max(gx, gy)
 
 
 @njit(cache=True, inline="always")
@@ -150,10 +165,13 @@ def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
     _place_nb(x, y, th, foot, work)
     best = math.inf
     # the segment nearest the origin first: its distance prunes most others (the minimum is the same in any order,
-    # and d0 - radius is a lower bound of a pruned segment's distance)
+    # and d0 - radius is a lower bound of a pruned segment's distance). A bounding-box gap (box_gap_nb) beyond what
+    # the exact test accepts skips a segment before its distance is computed: the same segments are pruned.
     first = -1
     d_first = math.inf
     for m in range(segs.shape[0]):
+        if box_gap_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3]) > d_first + BOX_SLACK:
+            continue
         d0 = seg_point_dist_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3])
         if d0 < d_first:
             d_first = d0
@@ -162,6 +180,8 @@ def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
         best = _poly_seg_dist(work, segs[first, 0], segs[first, 1], segs[first, 2], segs[first, 3])
     for m in range(segs.shape[0]):
         if m == first:
+            continue
+        if box_gap_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3]) - radius >= best + BOX_SLACK:
             continue
         d0 = seg_point_dist_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3])
         if d0 - radius >= best:
