@@ -710,3 +710,61 @@ def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, cir
     n = state.shape[0] if n_active is None else n_active
     f = _plant_parallel if n >= PARALLEL_MIN else _plant_serial
     f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
+
+
+@njit(cache=True)
+def sonar_readings(true, normal, uniform, noise_rel, range_min, range_max, dropout):
+    """Readings (N, F) from echo ranges ``true`` (N, F; inf: no echo) with standard normals and uniforms of that shape.
+
+    A reading is ``true * (1 + noise_rel * normal)`` clipped to ``[range_min, range_max]``, ``range_max`` without an
+    echo, and ``range_max`` when ``uniform < dropout`` (pass ``noise_rel = 0`` / ``dropout = 0`` to switch either
+    off): :meth:`.sonar.SonarModel.readings` in one pass, the same operations in the same order.
+    """
+    out = np.empty(true.shape)
+    for i in range(true.shape[0]):
+        for f in range(true.shape[1]):
+            t = true[i, f]
+            r = range_max
+            if math.isfinite(t):
+                if noise_rel > 0.0:
+                    t = t * (1.0 + noise_rel * normal[i, f])
+                r = min(max(t, range_min), range_max)
+            if dropout > 0.0 and uniform[i, f] < dropout:
+                r = range_max
+            out[i, f] = r
+    return out
+
+
+@njit(cache=True)
+def ground_factors(radius_factor, wheel_noise, slip_prob, slip_max, normal, uniform, enabled):
+    """True ground travel per nominal wheel travel (N, 2), left/right (:meth:`.odometry.Odometry.ground_factors`).
+
+    ``normal[:, 0:2]`` are the wheels' standard normals, ``uniform[:, 0:2]`` their slip draws and ``uniform[:, 2:4]``
+    the slipped fractions (of ``slip_max``); a factor is ``radius_factor * (1 + wheel_noise * normal)``, times
+    ``1 - slip_max * u`` in a slipping period.
+    """
+    n = normal.shape[0]
+    g = np.empty((n, 2))
+    for i in range(n):
+        for j in range(2):
+            v = radius_factor[j]
+            if enabled:
+                v = v * (1.0 + wheel_noise * normal[i, j])
+                if uniform[i, j] < slip_prob:
+                    v = v * (1.0 - slip_max * uniform[i, 2 + j])
+            g[i, j] = v
+    return g
+
+
+@njit(cache=True)
+def encoder_counts(count, ticks, travel, tick, scale):
+    """Advance the cumulative nominal travel ``count`` (N, 2, m) and encoder ``ticks`` (N, 2, int64) by ``travel``
+    (N, 2, m) in place; returns the reported speeds ``(new ticks - old ticks) * scale`` (N, 2)."""
+    out = np.empty(travel.shape)
+    for i in range(travel.shape[0]):
+        for j in range(travel.shape[1]):
+            count[i, j] += travel[i, j]
+            k = np.int64(math.floor(count[i, j] / tick))
+            out[i, j] = (k - ticks[i, j]) * scale
+            ticks[i, j] = k
+    return out

@@ -23,6 +23,8 @@ import math
 import numpy as np
 from corridornav.design.robot import RobotProfile
 
+from . import _kernels
+
 __all__ = ["SLIP_MAX", "Odometry"]
 
 #: Largest fraction of a period's travel lost in one slip.
@@ -60,15 +62,18 @@ class Odometry:
 
         ``draws[:, 0:2]`` standard normals, ``draws[:, 2:6]`` uniforms on [0, 1).
         """
-        n = draws.shape[0]
-        g = np.broadcast_to(self.radius_factor, (n, 2)).copy()
-        if not self.enabled:
-            return g
+        d = np.asarray(draws, dtype=float)
+        return self.ground_factors_from(d[:, 0:2], d[:, 2:6])
+
+    def ground_factors_from(self, normal: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+        """:meth:`ground_factors` from the period's normals (N, >= 2) and uniforms (N, >= 4) as drawn (no copy).
+
+        ``normal[:, 0:2]`` are the wheels' noise, ``uniform[:, 0:2]`` their slip draws, ``uniform[:, 2:4]`` the
+        fractions lost (one compiled pass, :func:`._kernels.ground_factors`).
+        """
         m = self.robot.odometry
-        g *= 1.0 + m.wheel_noise * draws[:, 0:2]
-        slip = draws[:, 2:4] < m.slip_prob
-        g *= np.where(slip, 1.0 - SLIP_MAX * draws[:, 4:6], 1.0)
-        return g
+        return _kernels.ground_factors(self.radius_factor, float(m.wheel_noise), float(m.slip_prob), SLIP_MAX, normal,
+                                       uniform, self.enabled)
 
     def report(self, nominal_travel: np.ndarray, dt: float) -> np.ndarray:
         """Wheel rim speeds the encoders report for this period, (N, 2) m/s (left, right).
@@ -77,8 +82,4 @@ class Odometry:
         """
         if not self.enabled:
             return nominal_travel / dt
-        self.count += nominal_travel
-        ticks = np.floor(self.count / self.tick).astype(np.int64)
-        d = ticks - self.ticks
-        self.ticks = ticks
-        return d * (self.tick / dt)
+        return _kernels.encoder_counts(self.count, self.ticks, nominal_travel, self.tick, self.tick / dt)

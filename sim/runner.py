@@ -582,7 +582,7 @@ class _Loop:
         n = self.n
         trans, sub = self.sonar.schedule(k)
         nd, ud = self.noise.period()
-        gw = self.odo.ground_factors(np.concatenate([nd[:, :2], ud[:, :4]], axis=1))
+        gw = self.odo.ground_factors_from(nd, ud)
         cmdv = np.column_stack([u, w])  # a new C-contiguous (N, 2) array
         pf = np.zeros((n, len(trans), 3))
         _kernels.plant_period(self.plant, cmdv, self.moving, gw, self.params, int(self.inp.options.n_sub), sub, self.segs,

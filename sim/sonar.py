@@ -48,6 +48,7 @@ Common to both:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -179,34 +180,26 @@ class SonarModel:
                               math.cos(ring.beam_width / 2), math.cos(span + self.ray_tolerance),
                               float(options.edge_range), float(options.edge_full), float(options.edge_detect)])
         self._features: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+        self._tr: dict[bytes, np.ndarray] = {}
         self.slot = (ring.fire_period / len(self.groups)) if (options.firing and ring.fire_period > 0) else 0.0
 
     def schedule(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Transducers fired during control period ``k`` and the sub-step each fires at.
 
-        Returns ``(transducers (F,), sub_steps (F,))``.
+        Returns ``(transducers (F,), sub_steps (F,))``, new arrays (the schedule is computed once per period index
+        and firing layout, :func:`_schedule`).
         """
         if self.slot == 0.0:
             return np.arange(self.ring.n), np.zeros(self.ring.n, dtype=np.int64)
-        t0 = k * self.dt
-        t1 = t0 + self.dt
-        j0 = math.ceil(t0 / self.slot - 1e-9)
-        tr: list[int] = []
-        sub: list[int] = []
-        j = j0
-        while j * self.slot < t1 - 1e-9:
-            g = self.groups[j % len(self.groups)]
-            s = min(int((j * self.slot - t0) / self.dt * self.n_sub + 1e-9), self.n_sub - 1)
-            tr.extend(g)
-            sub.extend([s] * len(g))
-            j += 1
+        tr, sub = _schedule(self.groups, self.slot, self.dt, self.n_sub, int(k))
         return np.array(tr, dtype=np.int64), np.array(sub, dtype=np.int64)
 
     def vertices(self, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The map's vertices and their surface directions (:func:`.geometry.map_vertices`), cached per map."""
         key = np.ascontiguousarray(segs, dtype=float).tobytes()
         if self._features is None or self._features[0] != key:
-            self._features = (key, map_vertices(segs))
+            v, a, c = _map_vertices(key, np.shape(segs)[0])
+            self._features = (key, (v.copy(), a.copy(), c.copy()))
         return self._features[1]
 
     def true_ranges(self, poses: np.ndarray, transducers: np.ndarray, segs: np.ndarray, circs: np.ndarray,
@@ -223,7 +216,10 @@ class SonarModel:
             Physical model: each ping's uniform draw for edge detection (an edge at range r is seen
             when the draw is below p(r)). None: every edge with p(r) > 0 is seen.
         """
-        tr = np.ascontiguousarray(self.ring.poses[transducers])
+        key = np.asarray(transducers).tobytes()
+        tr = self._tr.get(key)
+        if tr is None:
+            tr = self._tr[key] = np.ascontiguousarray(self.ring.poses[transducers])
         if not self.options.physical:
             return _kernels.sonar_ranges(poses, tr, self.offsets, segs, circs, float(self.ring.range_max), self.cos_valid,
                                          bool(self.options.multipath))
@@ -235,16 +231,44 @@ class SonarModel:
                                           bool(self.options.multipath), u)
 
     def readings(self, true: np.ndarray, normal: np.ndarray, uniform: np.ndarray) -> np.ndarray:
-        """Readings from echo ranges ``true`` (N, F) with standard normals and uniforms of the same shape."""
+        """Readings from echo ranges ``true`` (N, F) with standard normals and uniforms of the same shape.
+
+        A reading is ``true * (1 + noise_rel * normal)`` clipped to ``[range_min, range_max]``, ``range_max`` for no
+        echo or a dropout (``uniform < dropout``); one compiled pass (:func:`._kernels.sonar_readings`).
+        """
         ring = self.ring
-        r = true.copy()
-        echo = np.isfinite(r)
-        if self.options.noise and ring.noise_rel > 0:
-            r = r * (1.0 + ring.noise_rel * normal)
-        r = np.where(echo, np.clip(r, ring.range_min, ring.range_max), ring.range_max)
-        if self.options.dropout and ring.dropout > 0:
-            r = np.where(uniform < ring.dropout, ring.range_max, r)
-        return r
+        noise = float(ring.noise_rel) if self.options.noise and ring.noise_rel > 0 else 0.0
+        drop = float(ring.dropout) if self.options.dropout and ring.dropout > 0 else 0.0
+        return _kernels.sonar_readings(true, normal, uniform, noise, float(ring.range_min), float(ring.range_max), drop)
+
+
+@functools.lru_cache(maxsize=8192)
+def _schedule(groups: tuple[tuple[int, ...], ...], slot: float, dt: float, n_sub: int,
+              k: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """:meth:`SonarModel.schedule` of period ``k``: the groups firing every ``slot`` s laid over periods of ``dt`` s,
+    each at the sub-step (of ``n_sub``) it falls in. A pure function of its arguments, so remembered."""
+    t0 = k * dt
+    t1 = t0 + dt
+    j = math.ceil(t0 / slot - 1e-9)
+    tr: list[int] = []
+    sub: list[int] = []
+    while j * slot < t1 - 1e-9:
+        g = groups[j % len(groups)]
+        s = min(int((j * slot - t0) / dt * n_sub + 1e-9), n_sub - 1)
+        tr.extend(g)
+        sub.extend([s] * len(g))
+        j += 1
+    return tuple(tr), tuple(sub)
+
+
+@functools.lru_cache(maxsize=64)
+def _map_vertices(key: bytes, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`.geometry.map_vertices` of the segments whose float64 bytes are ``key`` (``m`` rows), remembered across
+    runs (a campaign's runs share a few maps); read-only, each :class:`SonarModel` keeps its own copy."""
+    out = map_vertices(np.frombuffer(key, dtype=float).reshape(m, 4))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def check_ring_options(ring: SonarRing, options: SonarOptions) -> None:

@@ -404,6 +404,7 @@ class ReferenceTracker:
         self.idx = np.zeros(int(n), dtype=np.int64)
         self.n_pieces = len(self.length)
         self.progress = np.zeros(int(n))
+        self._cum = np.concatenate([[0.0], np.cumsum(self.length)])  # arc length at each piece's start, m
 
     def _dist(self, p: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w = p - self.a[idx]
@@ -416,7 +417,7 @@ class ReferenceTracker:
     def update(self, poses: np.ndarray) -> np.ndarray:
         """Advance the pieces and return ``(x_tilde, phi)``, shape (N, 2)."""
         p = poses[:, :2]
-        for _ in range(self.n_pieces):
+        for _ in range(self.n_pieces if self.n_pieces > 1 else 0):  # one piece: nowhere to advance
             nxt = np.minimum(self.idx + 1, self.n_pieces - 1)
             can = nxt > self.idx
             if not np.any(can):
@@ -428,8 +429,7 @@ class ReferenceTracker:
                 break
             self.idx = np.where(move, nxt, self.idx)
         _, cross, along = self._dist(p, self.idx)
-        cum = np.concatenate([[0.0], np.cumsum(self.length)])
-        self.progress = cum[self.idx] + along
+        self.progress = self._cum[self.idx] + along
         phi = wrap_angle(poses[:, 2] - self.heading[self.idx])
         return np.column_stack([cross, phi])
 
