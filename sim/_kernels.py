@@ -768,3 +768,53 @@ def encoder_counts(count, ticks, travel, tick, scale):
             out[i, j] = (k - ticks[i, j]) * scale
             ticks[i, j] = k
     return out
+
+
+@njit(cache=True, inline="always")
+def _piece_dist(px, py, a, d, length, j):
+    """Distance of ``(px, py)`` to piece ``j`` of a polyline, its signed cross distance and along coordinate (m).
+
+    ``along`` is accumulated as ``numpy.einsum("ij,ij->i", ...)`` does (from zero), the rest as
+    :meth:`.world.ReferenceTracker._dist` writes it."""
+    wx = px - a[j, 0]
+    wy = py - a[j, 1]
+    acc = 0.0
+    acc += wx * d[j, 0]
+    acc += wy * d[j, 1]
+    along = 0.0 + acc
+    cross = d[j, 0] * wy - d[j, 1] * wx
+    clamped = min(max(along, 0.0), length[j])
+    return math.hypot(along - clamped, cross), cross, along
+
+
+@njit(cache=True)
+def track_reference(poses, a, d, length, heading, cum, idx, progress):
+    """:meth:`.world.ReferenceTracker.update` in one pass: advance each robot's piece ``idx`` (N,) in place while the
+    next piece is at least as near, write ``progress`` (N,) and return ``(x_tilde, phi)`` (N, 2).
+
+    ``poses`` (N, >= 3); the polyline's pieces start at ``a`` (P, 2) with unit directions ``d`` (P, 2), lengths
+    ``length`` (P,), headings ``heading`` (P,) and arc length ``cum`` (P + 1,) at their starts. ``phi`` is wrapped to
+    ``(-pi, pi]`` with the floored remainder, as :func:`.world.wrap_angle`.
+    """
+    n = poses.shape[0]
+    last = length.shape[0] - 1
+    out = np.empty((n, 2))
+    for i in range(n):
+        px = poses[i, 0]
+        py = poses[i, 1]
+        j = idx[i]
+        for _ in range(last):
+            if j >= last:
+                break
+            d_cur, _, _ = _piece_dist(px, py, a, d, length, j)
+            d_nxt, _, _ = _piece_dist(px, py, a, d, length, j + 1)
+            if not d_nxt <= d_cur:
+                break
+            j += 1
+        idx[i] = j
+        _, cross, along = _piece_dist(px, py, a, d, length, j)
+        progress[i] = cum[j] + along
+        w = (poses[i, 2] - heading[j] + math.pi) % (2.0 * math.pi) - math.pi
+        out[i, 0] = cross
+        out[i, 1] = math.pi if w == -math.pi else w
+    return out

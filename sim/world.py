@@ -31,6 +31,7 @@ from corridornav.analysis._io import (
 )
 from corridornav.design.stack.interface import MODES
 
+from . import _kernels
 from .geometry import point_in_polygon
 
 __all__ = [
@@ -396,7 +397,7 @@ class ReferenceTracker:
 
     def __init__(self, reference: np.ndarray, n: int) -> None:
         ref = np.asarray(reference, dtype=float)
-        self.a = ref[:-1]
+        self.a = np.ascontiguousarray(ref[:-1])
         d = np.diff(ref, axis=0)
         self.length = np.hypot(d[:, 0], d[:, 1])
         self.dir = d / self.length[:, None]
@@ -415,7 +416,19 @@ class ReferenceTracker:
         return np.hypot(off, cross), cross, along
 
     def update(self, poses: np.ndarray) -> np.ndarray:
-        """Advance the pieces and return ``(x_tilde, phi)``, shape (N, 2)."""
+        """Advance the pieces and return ``(x_tilde, phi)``, shape (N, 2).
+
+        One compiled pass over the robots (:func:`._kernels.track_reference`); :meth:`update_reference` is the numpy
+        form it replaced (``tests/sim/test_world.py`` checks both agree bit for bit).
+        """
+        p = np.asarray(poses, dtype=float)
+        if p.ndim != 2 or p.shape[0] != self.idx.shape[0] or p.shape[1] < 3:
+            raise ConfigError(f"ReferenceTracker.update.poses: expected shape ({self.idx.shape[0]}, 3), got {p.shape}")
+        return _kernels.track_reference(p, self.a, self.dir, self.length, self.heading, self._cum, self.idx,
+                                        self.progress)
+
+    def update_reference(self, poses: np.ndarray) -> np.ndarray:
+        """:meth:`update` in numpy (the reference implementation)."""
         p = poses[:, :2]
         for _ in range(self.n_pieces if self.n_pieces > 1 else 0):  # one piece: nowhere to advance
             nxt = np.minimum(self.idx + 1, self.n_pieces - 1)

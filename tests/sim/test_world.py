@@ -107,3 +107,25 @@ def test_check_robot_uses_the_polygon_with_heading(pioneer):
     s.check_robot(0.25)
     with pytest.raises(ConfigError, match=r"4-vertex polygon\) clear of walls and obstacles, got a clearance of \+0.000 m"):
         s.check_robot(pioneer.footprint)
+
+
+@pytest.mark.parametrize("name", ["paper-corridor", "l-turn", "t-junction", "paper-wall-following", "wall-left-gaps"])
+def test_compiled_tracker_equals_the_numpy_reference_bit_for_bit(name):
+    """ReferenceTracker.update (one compiled pass) against update_reference (numpy) along random walks of 50 robots,
+    with headings on and around the wrap at +-pi."""
+    sc = load_scenario(name)
+    rng = np.random.default_rng(len(name))
+    n = 50
+    fast, ref = ReferenceTracker(sc.reference, n), ReferenceTracker(sc.reference, n)
+    pts = sc.reference[rng.integers(0, len(sc.reference), n)] + rng.normal(0.0, 0.5, (n, 2))
+    for k in range(200):
+        pts = pts + rng.normal(0.1, 0.2, (n, 2))
+        th = rng.uniform(-4.0, 4.0, n)
+        th[:5] = np.pi * rng.choice([-3.0, -1.0, 1.0, 3.0], 5)
+        poses = np.column_stack([pts, th])
+        a, b = fast.update(poses), ref.update_reference(poses)
+        assert a.tobytes() == b.tobytes(), k
+        assert fast.idx.tobytes() == ref.idx.tobytes() and fast.progress.tobytes() == ref.progress.tobytes()
+    assert fast.idx.max() > 0 or len(sc.reference) == 2
+    with pytest.raises(ConfigError, match=r"ReferenceTracker.update.poses: expected shape \(50, 3\)"):
+        fast.update(poses[:, :2])
