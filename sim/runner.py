@@ -396,9 +396,9 @@ class _Noise:
             n = len(self.gens)
             self._nor = np.empty((n, _RNG_CHUNK, self.n_norm))
             self._uni = np.empty((n, _RNG_CHUNK, self.n_unif))
-            for i, g in enumerate(self.gens):
-                self._nor[i] = g.standard_normal((_RNG_CHUNK, self.n_norm))
-                self._uni[i] = g.random((_RNG_CHUNK, self.n_unif))
+            for i, g in enumerate(self.gens):  # drawn in place: the same numbers as a new (chunk, k) array
+                g.standard_normal(out=self._nor[i])
+                g.random(out=self._uni[i])
             self._row = 0
         r = self._row
         self._row += 1
@@ -542,8 +542,9 @@ class _Loop:
         if self.pending.any():
             self._finish(self.pending, k, "collision")
             self.pending[:] = False
-        bad = self.alive & ~(np.isfinite(u) & np.isfinite(w))
-        if bad.any():
+        bad = self.alive & ~(np.isfinite(u) & np.isfinite(w)) if not (np.isfinite(u).all() and np.isfinite(w).all()) \
+            else None
+        if bad is not None and bad.any():
             for i in np.flatnonzero(bad):
                 self.events[i].append(Event(t=tk, kind="diverged", detail=f"the controller returned a non-finite "
                                             f"command (u = {u[i]!r}, omega = {w[i]!r}) at x_tilde = {xs[i, 0]:.4g} m, "
@@ -581,40 +582,53 @@ class _Loop:
         """Period ``k``: the plant's sub-steps, the transducers that fire in it, the encoders."""
         n = self.n
         trans, sub = self.sonar.schedule(k)
+        F = len(trans)
         nd, ud = self.noise.period()
         gw = self.odo.ground_factors_from(nd, ud)
-        cmdv = np.column_stack([u, w])  # a new C-contiguous (N, 2) array
-        pf = np.zeros((n, len(trans), 3))
+        cmdv = np.empty((n, 2))  # C-contiguous for the kernel
+        cmdv[:, 0] = u
+        cmdv[:, 1] = w
+        pf = np.zeros((n, F, 3))
+        n_active = int(np.count_nonzero(self.moving))
         _kernels.plant_period(self.plant, cmdv, self.moving, gw, self.params, int(self.inp.options.n_sub), sub, self.segs,
-                              self.circs, self.foot, pf, self.enc, self.cmin, self.hit, n_active=int(self.moving.sum()))
+                              self.circs, self.foot, pf, self.enc, self.cmin, self.hit, n_active=n_active)
         self.trace.clearance[k] = self.cmin
         self.enc_speed = self.odo.report(self.enc, self.dt)
         self.fresh = np.zeros((n, self.inp.robot.sonar.n), dtype=bool)
-        live = np.flatnonzero(self.moving | self.hit)
-        if len(trans) and len(live):
-            F = len(trans)
-            sub_pf = pf if len(live) == n else np.ascontiguousarray(pf[live])
-            f0 = 4 + self.noise.f_max
-            ue = np.ascontiguousarray(ud[live, f0:f0 + F]) if self.noise.physical else None
-            true = self.sonar.true_ranges(sub_pf, trans, self.segs, self.circs, ue)
-            if len(live) == n:
-                rd_all = self._faulted(self.sonar.readings(true, nd[:, 2:2 + F], ud[:, 4:4 + F]), trans, tk)
-                self.held[:, trans] = rd_all
-                self.fresh[:, trans] = True
-            else:
-                rd_all = np.zeros((n, F))
-                rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
-                rd_all = self._faulted(rd_all, trans, tk)
-                self.held[np.ix_(live, trans)] = rd_all[live]
-                self.fresh[np.ix_(live, trans)] = True
-        stopped = ~self.moving & ~self.hit & (self.length == k + 1)
-        if stopped.any():
-            self.trace.clearance[k, stopped] = self._clearance(stopped)
+        # the robots that moved in this period (a robot that collided in it included): all of them while none stopped
+        all_live = n_active == n
+        if F and n_active:
+            self._fire(trans, tk, pf, nd, ud, None if all_live else np.flatnonzero(self.moving | self.hit))
+        if not all_live:
+            stopped = ~self.moving & ~self.hit & (self.length == k + 1)
+            if stopped.any():
+                self.trace.clearance[k, stopped] = self._clearance(stopped)
         if self.hit.any():
             for i in np.flatnonzero(self.hit):
                 self.events[i].append(self._collision_event(int(i), tk + self.dt))
             self.collided |= self.hit
             self.pending |= self.hit
+
+    def _fire(self, trans: np.ndarray, tk: float, pf: np.ndarray, nd: np.ndarray, ud: np.ndarray,
+              live: np.ndarray | None) -> None:
+        """The readings of the transducers ``trans`` fired at the poses ``pf`` (N, F, 3) of the robots ``live``
+        (None: all), held and flagged fresh."""
+        F = len(trans)
+        f0 = 4 + self.noise.f_max
+        if live is None:
+            ue = ud[:, f0:f0 + F] if self.noise.physical else None
+            true = self.sonar.true_ranges(pf, trans, self.segs, self.circs, ue)
+            rd_all = self._faulted(self.sonar.readings(true, nd[:, 2:2 + F], ud[:, 4:4 + F]), trans, tk)
+            self.held[:, trans] = rd_all
+            self.fresh[:, trans] = True
+            return
+        ue = np.ascontiguousarray(ud[live, f0:f0 + F]) if self.noise.physical else None
+        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue)
+        rd_all = np.zeros((self.n, F))
+        rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
+        rd_all = self._faulted(rd_all, trans, tk)
+        self.held[np.ix_(live, trans)] = rd_all[live]
+        self.fresh[np.ix_(live, trans)] = True
 
     def _collision_event(self, i: int, t: float) -> Event:
         p = self.plant[i, :3]
