@@ -5,9 +5,14 @@
 Prints:
 0. the targets of issue 12 in one run: the estimated-state stack (the deployed ``Controller``) at N = 1,000 in
    paper-corridor-clear in robot-steps/s beside the machine's limit as estimated here (measured scalar flop rate /
-   flops counted per robot-step) and their ratio; us per period at N = 1; ``corridornav simulate --scenario
-   paper-corridor`` after the JIT; the batch against a naive per-robot Python loop of single runs; IR-SIM's
-   single-robot step where ``ir-sim`` is installed (an optional peer, skipped with a message otherwise);
+   flops counted per robot-step) and their ratio; us per period at N = 1, with the deployed controller and with a
+   constant command (the simulator's own share); ``corridornav simulate --scenario paper-corridor`` after the JIT;
+   the batch against a naive per-robot Python loop of single runs; IR-SIM's single-robot step where ``ir-sim`` is
+   installed (``pip install -e '.[bench]'``; an optional peer, skipped with a message otherwise). What is compared:
+   IR-SIM steps one differential-drive robot (unicycle kinematics, collision check against the map) with a 16-beam
+   360 deg 2D lidar (ray cast against the same wall segments, as line strings) and no controller; corridornav's
+   period adds 10 plant sub-steps with acceleration limits, a 16-sonar ring firing on the ARCOS schedule (5 rays
+   per cone, specular, corners and edges, multipath), odometry and sonar noise, and the recording of every trace;
 1. full stack (16 sonars x 5 rays, firing schedule, specular limit, multipath, noise, odometry,
    plant with sub-steps and collision checks, TrueStateController): 1,000 robots in paper-corridor
    (and paper-corridor-clear), robot-steps per second and where the time goes;
@@ -164,29 +169,51 @@ def _flop_rate() -> float:
     return n * m * 8 / t
 
 
+def _wedge_edges(robot, scenario, reach: float) -> tuple[int, float]:
+    """Segments within ``reach`` of the start and the mean number of them in a transducer's cone wedge (the edges
+    the sonar kernel casts each ray against, ``sim/_kernels.py`` ``_wedge_edges``), at the start pose, all 16."""
+    segs = np.asarray(scenario.segments)
+    x0, y0, th0 = scenario.start
+    near = [s for s in segs if np.hypot(*(np.clip([x0, y0], np.minimum(s[:2], s[2:]), np.maximum(s[:2], s[2:])) -
+                                          [x0, y0])) <= reach]
+    a = robot.sonar.beam_width / 2
+    counts = []
+    for px, py, pth in robot.sonar.poses:
+        ox, oy = x0 + math.cos(th0) * px - math.sin(th0) * py, y0 + math.sin(th0) * px + math.cos(th0) * py
+        ax = th0 + pth
+        k = 0
+        for s in near:
+            p = np.array([[s[0] - ox, s[1] - oy], [s[2] - ox, s[3] - oy]])
+            left = math.cos(ax + a) * p[:, 1] - math.sin(ax + a) * p[:, 0]
+            right = math.cos(ax - a) * p[:, 1] - math.sin(ax - a) * p[:, 0]
+            ahead = math.cos(ax) * p[:, 0] + math.sin(ax) * p[:, 1]
+            k += not (np.all(left > 0) or np.all(right < 0) or np.all(ahead < 0))
+        counts.append(k)
+    return len(near), float(np.mean(counts))
+
+
 def _flops_per_robot_step(robot, scenario, n_sub: int) -> tuple[float, str]:
     """Floating-point operations one robot-step needs, counted from the map and the firing schedule.
 
-    Ray cast: fired transducers per period x rays x (segments within reach x 11 + circles x 15) plus vertices x 8;
-    plant: sub-steps x 40 (unicycle, acceleration limits, encoders); controller: 600 (sonar states, Table 1,
-    2x2 filter, gate, avoidance, law). A model, not a measurement: it is what the arithmetic costs without
-    overheads.
+    Ray cast: the per-robot cull (4 per map segment, 12 per segment within reach), per fired transducer the wedge
+    test (12 per segment within reach), its rays x (11 per edge in the cone's wedge + 15 per circle), and the
+    vertices (8 x 2 per segment within reach); plant: sub-steps x 40 (unicycle, acceleration limits, encoders);
+    controller: 600 (sonar states, Table 1, 2x2 filter, gate, avoidance, law). A model, not a measurement: it is
+    what the arithmetic of the kernels' algorithm costs without overheads (culling included, so a faster algorithm
+    does not pass for a better use of the machine).
     """
     from corridornav.sim.sonar import SonarModel, SonarOptions
 
     sm = SonarModel(robot.sonar, SonarOptions(), robot.dt, n_sub)
     fired = float(np.mean([len(sm.schedule(k)[0]) for k in range(64)]))
-    x0, y0 = scenario.start[:2]
-    segs = np.asarray(scenario.segments)
-    reach = robot.sonar.range_max + 0.5
-    d = np.hypot((segs[:, 0] + segs[:, 2]) / 2 - x0, (segs[:, 1] + segs[:, 3]) / 2 - y0)
-    n_seg = int(np.sum(d <= reach + np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]) / 2))
+    n_seg, n_wedge = _wedge_edges(robot, scenario, robot.sonar.range_max + 0.5)
     n_circ = len(scenario.circles)
     rays = int(SonarOptions().n_rays)
-    cast = fired * (rays * (11 * n_seg + 15 * n_circ) + 8 * 2 * n_seg)
+    cull = 4 * len(scenario.segments) + 12 * n_seg
+    cast = cull + fired * (12 * n_seg + rays * (11 * n_wedge + 15 * n_circ) + 8 * 2 * n_seg)
     total = cast + 40 * n_sub + 600
-    return total, (f"{fired:.1f} transducers x {rays} rays x {n_seg} segments in reach + {n_circ} circles, "
-                   f"{n_sub} plant sub-steps, controller")
+    return total, (f"{fired:.1f} transducers x {rays} rays x {n_wedge:.1f} edges in the cone's wedge of {n_seg} "
+                   f"segments in reach + {n_circ} circles, {n_sub} plant sub-steps, controller")
 
 
 def _naive_loop(scenario, robot, gains, seeds, starts, duration) -> tuple[float, int]:
@@ -214,13 +241,66 @@ def _cli_after_jit() -> tuple[float, int]:
     return best, rc
 
 
-def _irsim_step() -> str:
+def _irsim_world(scenario, robot, beams: int) -> str:
+    """An IR-SIM world file (YAML) of ``scenario``: its wall segments as line strings, one differential-drive robot of
+    the footprint's bounding box at the start pose with a 360 deg ``beams``-beam 2D lidar to the sonar's range."""
+    x0, y0, x1, y1 = scenario.bounds
+    foot = np.asarray(robot.footprint)
+    length, width = float(np.ptp(foot[:, 0])), float(np.ptp(foot[:, 1]))
+    sx, sy, sth = (float(v) for v in scenario.start)
+    lines = ["world:", f"  height: {y1 - y0 + 2:.3f}", f"  width: {x1 - x0 + 2:.3f}", f"  step_time: {robot.dt}",
+             f"  offset: [{x0 - 1:.3f}, {y0 - 1:.3f}]", "  collision_mode: 'stop'", "robot:",
+             "  - kinematics: {name: 'diff'}", f"    shape: {{name: 'rectangle', length: {length:.3f}, width: {width:.3f}}}",
+             f"    state: [{sx}, {sy}, {sth}]", f"    vel_max: [{robot.wheel_speed_max}, 3.0]", "    sensors:",
+             "      - name: 'lidar2d'", f"        range_min: {robot.sonar.range_min}",
+             f"        range_max: {robot.sonar.range_max}", f"        angle_range: {2 * math.pi!r}",
+             f"        number: {beams}", "        noise: False", "obstacle:"]
+    for s in np.asarray(scenario.segments).tolist():
+        lines += [f"  - shape: {{name: 'linestring', vertices: [[{s[0]!r}, {s[1]!r}], [{s[2]!r}, {s[3]!r}]]}}",
+                  "    state: [0, 0, 0]"]
+    return "\n".join(lines) + "\n"
+
+
+def _irsim_step(scenario, robot, beams: int = 16, steps: int = 200) -> tuple[float, str] | None:
+    """IR-SIM's step of one robot in ``scenario`` (s, best of 3 runs of ``steps`` steps at 0.3 m/s straight ahead)
+    and its version; None where ``ir-sim`` is not installed. Headless: no figure, no window."""
+    import contextlib
+    import tempfile
+
+    os.environ.setdefault("MPLBACKEND", "Agg")  # this process only draws nothing; IR-SIM probes GUI backends on import
     try:
-        import irsim  # noqa: F401
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            import irsim
     except ImportError:
-        return "IR-SIM: skipped (`pip install ir-sim` to compare; not installed here)"
-    return ("IR-SIM: installed, but its single-robot step is not timed by this benchmark yet (no world file of the "
-            "paper corridor for it)")
+        return None
+    best = math.inf
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "corridor.yaml")
+        with open(path, "w") as fh:
+            fh.write(_irsim_world(scenario, robot, beams))
+        for _ in range(3):
+            env = irsim.make(path, headless=True, log_level="WARNING")
+            action = np.array([[0.3], [0.0]])
+            for _ in range(5):  # first steps build caches
+                env.step(action)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                env.step(action)
+            best = min(best, (time.perf_counter() - t0) / steps)
+            env.end(0)
+    return best, irsim.__version__
+
+
+class _ConstantCommand:
+    """A controller that costs nothing: 0.3 m/s straight ahead (the simulator's own share of a period)."""
+
+    def reset(self, n, initial_state=None):
+        from corridornav.design.stack.interface import Command
+
+        self._cmd = Command(u=np.full(n, 0.3), omega=np.zeros(n), saturated=np.zeros(n, dtype=bool), info={})
+
+    def step(self, obs):
+        return self._cmd
 
 
 def bench_targets(quick: bool) -> None:
@@ -248,8 +328,15 @@ def bench_targets(quick: bool) -> None:
           f"ratio {rate / limit:.0%} (goal >= 60 %)")
     simulate(sc, r, g, duration=1.0)
     t1, res = _t(lambda: simulate(sc, r, g, seed=0), repeat=3)
-    print(f"   N = 1: {t1 / len(res.t) * 1e6:.0f} us per period ({len(res.t)} periods in {t1:.3f} s, best of 3; "
+    per1 = t1 / len(res.t)
+    print(f"   N = 1: {per1 * 1e6:.0f} us per period ({len(res.t)} periods in {t1:.3f} s, best of 3; "
           f"goal <= 60 us)")
+    const = lambda *_: _ConstantCommand()  # noqa: E731
+    simulate(sc, r, g, controller=const, duration=1.0)
+    t0c, res0 = _t(lambda: simulate(sc, r, g, seed=0, controller=const, duration=40.0), repeat=5)
+    per0 = t0c / len(res0.t)
+    print(f"   N = 1 with a constant command (the simulator alone: plant, sonar ring, odometry, noise, recording): "
+          f"{per0 * 1e6:.0f} us per period ({len(res0.t)} periods, best of 5)")
     t_cli, rc = _cli_after_jit()
     print(f"   `corridornav simulate --scenario paper-corridor` in-process after the JIT: {t_cli:.3f} s (exit {rc}; "
           f"goal < 0.2 s)")
@@ -258,7 +345,15 @@ def bench_targets(quick: bool) -> None:
     per_loop, per_batch = t_loop / steps_loop, t_b / steps
     print(f"   naive per-robot Python loop of single runs ({m} robots): {1 / per_loop:,.0f} robot-steps/s -> "
           f"the batch is {per_loop / per_batch:.0f}x faster per robot-step")
-    print(f"   {_irsim_step()}")
+    ir = _irsim_step(sc, r)
+    if ir is None:
+        print("   IR-SIM: skipped (not installed; `pip install -e '.[bench]'` or `pip install ir-sim` to compare)")
+    else:
+        t_ir, version = ir
+        print(f"   IR-SIM {version}: {t_ir * 1e6:.0f} us per step (one diff-drive robot, a 16-beam 360 deg 2D lidar to "
+              f"{r.sonar.range_max:g} m, the map's {len(sc.segments)} wall segments as line strings, step {r.dt:g} s, "
+              f"collision mode stop, headless) -> corridornav's N = 1 period is {t_ir / per1:.1f}x faster with the "
+              f"estimated-state controller (goal >= 10x), {t_ir / per0:.1f}x with a constant command")
 
 
 def bench_raycast(quick: bool) -> None:
