@@ -818,3 +818,13 @@ def track_reference(poses, a, d, length, heading, cum, idx, progress):
         out[i, 0] = cross
         out[i, 1] = math.pi if w == -math.pi else w
     return out
+
+
+@njit(cache=True)
+def within(poses, x, y, radius, mask):
+    """Which robots of ``mask`` (N,) have their position ``poses[:, :2]`` (N, >= 2) within ``radius`` of ``(x, y)``
+    (m): ``hypot(px - x, py - y) <= radius``, as ``numpy.hypot`` computes it (N,) bool."""
+    out = np.zeros(poses.shape[0], dtype=np.bool_)
+    for i in range(poses.shape[0]):
+        out[i] = mask[i] and math.hypot(poses[i, 0] - x, poses[i, 1] - y) <= radius
+    return out

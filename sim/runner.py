@@ -552,8 +552,7 @@ class _Loop:
             self._finish(bad, k, "diverged")
         sc = self.inp.scenario
         if sc.goal is not None and self.inp.options.stop_at_goal:
-            dist = np.hypot(self.plant[:, 0] - sc.goal[0], self.plant[:, 1] - sc.goal[1])
-            reached = self.alive & (dist <= sc.goal_radius)
+            reached = _kernels.within(self.plant, float(sc.goal[0]), float(sc.goal[1]), float(sc.goal_radius), self.alive)
             if reached.any():
                 for i in np.flatnonzero(reached):
                     self.goal_time[i] = tk
@@ -645,8 +644,9 @@ class _Loop:
             xs = self.tracker.update(self.plant[:, :3])
             u, w, sat, se = self._command(tk, xs)
             self._stops(k, tk, xs, u, w)
-            u = np.where(self.moving, u, 0.0)
-            w = np.where(self.moving, w, 0.0)
+            if not self.moving.all():
+                u = np.where(self.moving, u, 0.0)
+                w = np.where(self.moving, w, 0.0)
             self._record(k, xs, u, w, sat, se)
             if not self.alive.any():
                 self.trace.clearance[k] = self._clearance(slice(None))
