@@ -22,7 +22,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 from numba import njit, prange
 
-from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb, seg_point_dist_nb
+from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb
 
 _EPS = 1e-12
 
@@ -157,10 +157,9 @@ def _cull_disc(i, poses, tr_pose, range_max):
 
 @njit(cache=True, inline="always")
 def _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf):
-    """Segments (as edges, :func:`_edges`) and circles within ``lim`` of ``(cx, cy)``, in map order, into the
-    buffers ``ebuf`` (M, 4) and ``cbuf`` (K, 3): what a ring can echo from in one period. Returns the two counts.
-
-    A bounding-box gap beyond ``lim`` (plus :data:`_SLACK`) rejects a surface before its exact distance is computed.
+    """Segments (as edges, :func:`_edges`) whose bounding box and circles that lie within ``lim`` of ``(cx, cy)``, in
+    map order, into the buffers ``ebuf`` (M, 4) and ``cbuf`` (K, 3): what a ring can echo from in one period (a few
+    segments more than those within ``lim``, which cannot be hit: culling keeps a superset). Returns the two counts.
     """
     ms = 0
     for j in range(segs_all.shape[0]):
@@ -170,12 +169,11 @@ def _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf):
         y2 = segs_all[j, 3]
         if box_gap_nb(cx, cy, x1, y1, x2, y2) > lim + _SLACK:
             continue
-        if seg_point_dist_nb(cx, cy, x1, y1, x2, y2) <= lim:
-            ebuf[ms, 0] = x1
-            ebuf[ms, 1] = y1
-            ebuf[ms, 2] = x2 - x1
-            ebuf[ms, 3] = y2 - y1
-            ms += 1
+        ebuf[ms, 0] = x1
+        ebuf[ms, 1] = y1
+        ebuf[ms, 2] = x2 - x1
+        ebuf[ms, 3] = y2 - y1
+        ms += 1
     mc = 0
     for j in range(circs_all.shape[0]):
         qx = circs_all[j, 0] - cx
@@ -291,7 +289,7 @@ def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_v
             if kind >= 0 and t < best and -(nx * axx + ny * axy) >= cos_valid:
                 best = t
         if best == math.inf and multipath:
-            best = _bounce(ox, oy, axx, axy, range_max, segs, circs, cos_valid)
+            best = _bounce(ox, oy, axx, axy, range_max, wsegs, segs, circs, cos_valid)
         out[i, f] = best
 
 
@@ -416,14 +414,15 @@ def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, 
         best = _vertices(ox, oy, axx, axy, cw, sw, narrow, best, prm, u_edge[i, f], vidx, verts_all, vang_all, vcnt_all,
                          wsegs, circs)
         if best == math.inf and multipath:
-            best = _bounce(ox, oy, axx, axy, range_max, segs, circs, prm[2])
+            best = _bounce(ox, oy, axx, axy, range_max, wsegs, segs, circs, prm[2])
         out[i, f] = best
 
 
 @njit(cache=True, inline="always")
-def _bounce(ox, oy, axx, axy, range_max, segs, circs, cos_valid):
-    """Length of the axis ray's single specular bounce path back from a second surface, or inf."""
-    t1, nx, ny, kind, _ = _ray_hit(ox, oy, axx, axy, range_max, segs, circs)
+def _bounce(ox, oy, axx, axy, range_max, wsegs, segs, circs, cos_valid):
+    """Length of the axis ray's single specular bounce path back from a second surface, or inf (the axis ray against
+    the edges of its wedge ``wsegs``, the mirrored ray against all ``segs`` within reach)."""
+    t1, nx, ny, kind, _ = _ray_hit(ox, oy, axx, axy, range_max, wsegs, circs)
     if kind < 0:
         return math.inf
     dot = axx * nx + axy * ny
