@@ -4,7 +4,7 @@
                                               [--target-runs 30000] [--no-cluster] [--worker-threads 1]
 
 One gain set (the paper's) on one map, the campaign of :func:`corridornav.verification.campaign.campaign_spec_for`
-(``paper-corridor`` task: start envelope, faults, 3 obstacle layouts), traces not kept (what a large campaign
+(``paper-corridor`` task: start envelope, faults, the spec's obstacle layouts), traces not kept (what a large campaign
 does; the records are enough for the claim). Both executors first run a small warm-up campaign (numba's JIT, or
 loading its cache, in every process), then the measured one. The machine may be shared: the CPU seconds used
 (this process's; the workers' summed) are printed beside the wall time, and runs per CPU-second compare the
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     robot, gains, task = load_robot("pioneer-2dx"), load_gains("paper"), load_task("paper-corridor")
     spec = campaign_spec_for(task, robot, runs=args.runs, seed=0, maps=(args.map,))
     warm = campaign_spec_for(task, robot, runs=6, seed=99, maps=(args.map,), duration=5.0)
-    print(f"campaign: {args.runs} runs of the paper's gains on {args.map} (3 layouts, faults), chunk "
+    print(f"campaign: {args.runs} runs of the paper's gains on {args.map} ({spec.variants} layouts, faults), chunk "
           f"{args.chunk or 'default'}, traces not kept; python {sys.version.split()[0]}")
 
     t0 = time.perf_counter()
