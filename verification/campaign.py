@@ -27,8 +27,8 @@ Randomisation (documented bounds, all from one seeded :class:`numpy.random.Gener
   within ``ObstacleBounds.start_keepout`` of the start is drawn again. A map without obstacles has one
   layout. The layouts are drawn once per seed and the runs of a map are dealt to them in turn: the
   runs are independent draws *given* the layouts, so the campaign's bound is on those layouts (10 per
-  map by default: 3, the first default, hid that the ``cluttered`` family defeats every gain set in
-  about a quarter of its layouts; docs/campaign.md).
+  map by default: 3, the first default, drew benign ``cluttered`` layouts and hid how often that map
+  defeats the stack; docs/campaign.md).
 * **Faults**: a share ``fault_share`` of the robots lose every side-looking sonar (no echo) for
   ``fault_duration`` s. Of those, a share ``hazard_timed_share`` have the fault timed to overlap a
   hazard: it starts when the robot, at the gain-independent ``nominal_speed``, is ``hazard_lead`` m
