@@ -542,8 +542,8 @@ class _Loop:
         if self.pending.any():
             self._finish(self.pending, k, "collision")
             self.pending[:] = False
-        bad = self.alive & ~(np.isfinite(u) & np.isfinite(w)) if not (np.isfinite(u).all() and np.isfinite(w).all()) \
-            else None
+        finite = np.isfinite(u) & np.isfinite(w)
+        bad = None if finite.all() else self.alive & ~finite
         if bad is not None and bad.any():
             for i in np.flatnonzero(bad):
                 self.events[i].append(Event(t=tk, kind="diverged", detail=f"the controller returned a non-finite "

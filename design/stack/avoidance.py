@@ -641,7 +641,9 @@ class Avoidance:
                 "remembered": bo[1], "gap_left": fo[5], "gap_right": fo[6], "speed": fo[7], "swing_refused": bo[2]}
 
     def _witness(self, heading: Any) -> np.ndarray:
-        """The wall-contact test's witnesses (``_forces_and_gaps``), shape (N, n_sonar), bool, in numpy."""
+        """The wall-contact test's witnesses, shape (N, n_sonar), bool, for headings (N,): the echoes no plane wall
+        could have returned, since a plane echoes only within the cone's half-angle of its normal (+-90 deg from the
+        corridor). Both backends use it."""
         beam = self.ring.poses[None, :, 2] + np.asarray(heading, dtype=float)[:, None]
         incidence = np.abs(np.angle(np.exp(1j * (np.abs(np.angle(np.exp(1j * beam))) - np.pi / 2))))
         return np.ascontiguousarray(incidence > self.ring.validity_angle + self.settings.contact_angle_margin)
@@ -799,10 +801,7 @@ class Avoidance:
         contact, witness = None, None
         if st.contact_depth is not None and bounds is not None and heading is not None:
             contact = (float(st.contact_depth), float(st.contact_lateral))
-            # a plane wall echoes only within the cone's half-angle of its normal (+-90 deg from the corridor)
-            beam = self.ring.poses[None, :, 2] + np.asarray(heading, dtype=float)[rows, None]
-            incidence = np.abs(np.angle(np.exp(1j * (np.abs(np.angle(np.exp(1j * beam))) - np.pi / 2))))
-            witness = np.concatenate([incidence > self.ring.validity_angle + st.contact_angle_margin,
+            witness = np.concatenate([self._witness(np.asarray(heading, dtype=float)[rows]),
                                       np.zeros(mx.shape, dtype=bool)], axis=1)
         gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact, witness)
         # the side of the robot's axis the whole obstacle (its points' lateral extents) is on: +1 right of it (the
