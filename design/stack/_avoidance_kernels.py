@@ -55,10 +55,11 @@ FLOAT_CONSTANTS = (
     "corner",  # hypot(front, half_width), Python's math
     "reach_tan",  # tan(min(a / K, 1.5)), Python's math
     "contact_depth", "contact_lateral",
+    "gap_behind",  # the gaps' surfaces begin this far behind the obstacle's nearest point (inf: at -rear)
 )
 (_DMIN, _DMAX, _A, _B, _K, _KPSI, _GAMMA, _RMAX, _VALID, _LANE, _SAME, _MEMR, _MEMT, _PASS, _REAR, _FRONT, _HW, _RADIUS,
  _AHEAD, _HYST, _TIE, _FLIP, _RELATCH_A, _DECIDE_AK, _RELATCH_AK, _STUCK, _SWING, _STOP, _SPAN, _CORNER, _REACH_TAN,
- _CDEPTH, _CLAT) = range(33)
+ _CDEPTH, _CLAT, _BEHIND) = range(34)
 
 #: Names of the int constants, in the order of the array ``ic``.
 INT_CONSTANTS = ("legacy", "keep_near", "swing", "slow", "samples")
@@ -459,10 +460,11 @@ def free_gaps(c, bn, pf, pb, bounds, has_bounds, witness, has_contact, fo, sn): 
                 x_far = _nmax(x_far, pf[_P_X, i, j])
                 x_near = _nmin(x_near, pf[_P_X, i, j])
         x_far = x_far + ahead
+        low = _nmax(-rear, x_near - c[_BEHIND]) if has and c[_BEHIND] < np.inf else -rear
         left, right = np.inf, -np.inf
         for j in range(mm):
             x, y = pf[_P_X, i, j], pf[_P_Y, i, j]
-            if pb[_P_SURF, i, j] and not pb[_P_OB, i, j] and x >= -rear and x <= x_far:
+            if pb[_P_SURF, i, j] and not pb[_P_OB, i, j] and x >= low and x <= x_far:
                 if y > y_hi:
                     left = _nmin(left, y)
                 if y < y_lo:

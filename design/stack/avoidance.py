@@ -67,6 +67,8 @@ __all__ = ["BACKENDS", "POLICIES", "Avoidance", "AvoidanceSettings", "ObstacleSe
 POLICIES = ("free-space", "legacy")
 #: How :meth:`Avoidance.step` runs: numba stages over the robots, or the numpy reference (their oracle).
 BACKENDS = ("compiled", "reference")
+#: The values of :attr:`AvoidanceSettings.gap_window`.
+GAP_WINDOWS = ("footprint", "rear")
 
 
 _KERNELS: list[Any] = []
@@ -150,6 +152,14 @@ class AvoidanceSettings:
     gap_ahead : float, m
         The gaps are measured from echo points up to this far (default 0.5 m) beyond the farthest
         obstacle point.
+    gap_window : {"footprint", "rear"}
+        Where the surfaces that bound the gaps begin. ``footprint`` (default): at the footprint's length
+        (``front + rear``) behind the obstacle's nearest point; a surface farther back is behind the robot's rear
+        by the time its front reaches the obstacle, so it does not narrow the way past it (a pillar being passed
+        beside the body made the way between it and a cabinet 1 m ahead look closed, and the robot took the
+        cabinet's wall side; docs/controller.md, "Which surfaces bound a gap"). ``rear``: every surface from the
+        robot's rear on (the first free-space build), kept for comparison. Surfaces beside the body still
+        refuse a flip that would swing the footprint into them (``swing_margin``).
     memory_time : float, s
         A remembered obstacle point is forgotten after this long (default 10 s; odometric drift).
     memory_range : float, m
@@ -213,6 +223,7 @@ class AvoidanceSettings:
     decide: float = 0.25
     gap_hysteresis: float = 0.10
     gap_ahead: float = 0.5
+    gap_window: str = "footprint"
     memory_time: float = 10.0
     memory_range: float = 2.0
     pass_margin: float = 0.10
@@ -231,6 +242,9 @@ class AvoidanceSettings:
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ValueError(f"AvoidanceSettings.policy: expected one of {', '.join(POLICIES)}, got {self.policy!r}")
+        if self.gap_window not in GAP_WINDOWS:
+            raise ValueError(f"AvoidanceSettings.gap_window: expected one of {', '.join(GAP_WINDOWS)}, "
+                             f"got {self.gap_window!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"AvoidanceSettings.backend: expected one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.lane is not None and not (math.isfinite(self.lane) and self.lane > 0):
@@ -265,7 +279,7 @@ class AvoidanceSettings:
 def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.ndarray, rear: float, ahead: float,
               cap: float | np.ndarray, extent: tuple[np.ndarray, np.ndarray] | None = None,
               contact: tuple[float, float] | None = None,
-              witness: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+              witness: np.ndarray | None = None, behind: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
     """Clear width beside the obstacle on its left and right, robot frame.
 
     Parameters
@@ -277,7 +291,7 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     obstacle : ndarray, shape (N, M), bool
         Which of them belong to the obstacle being avoided.
     rear, ahead : float, m
-        The window: points with ``-rear <= ex <= max(obstacle ex) + ahead``.
+        The window: points with ``max(-rear, min(obstacle ex) - behind) <= ex <= max(obstacle ex) + ahead``.
     cap : float or ndarray, shape (N, 2), m
         Lateral distance of the farthest boundary on the left and right (the ring's range, or the
         walls where the estimate knows them): an echo-free side ends there, and no boundary is
@@ -297,6 +311,9 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
         Which points may show a contact (default: every surface point). The
         :class:`Avoidance` passes the echoes no plane wall could have returned specularly (their
         beam's incidence on the walls beyond the sensitive cone's half-angle): a corner or an edge.
+    behind : float, m
+        See ``rear``: the :class:`Avoidance` passes the footprint's length (``AvoidanceSettings.gap_window``);
+        default ``inf`` (the window starts at ``-rear``).
 
     Returns
     -------
@@ -309,7 +326,9 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     y_hi = np.where(obstacle, hi, -np.inf).max(axis=1, initial=-np.inf)
     y_lo = np.where(obstacle, lo, np.inf).min(axis=1, initial=np.inf)
     x_far = np.where(obstacle, ex, -np.inf).max(axis=1, initial=-np.inf) + ahead
-    inwin = echo & ~obstacle & (ex >= -rear) & (ex <= x_far[:, None])
+    x_near = np.where(obstacle, ex, np.inf).min(axis=1, initial=np.inf)
+    low = np.maximum(-rear, x_near - behind) if math.isfinite(behind) else np.full(ex.shape[0], -rear)
+    inwin = echo & ~obstacle & (ex >= low[:, None]) & (ex <= x_far[:, None])
     left = np.where(inwin & (ey > y_hi[:, None]), ey, np.inf).min(axis=1, initial=np.inf)
     right = np.where(inwin & (ey < y_lo[:, None]), ey, -np.inf).max(axis=1, initial=-np.inf)
     c = np.broadcast_to(np.asarray(cap, dtype=float), (ex.shape[0], 2)) if np.ndim(cap) else np.full((ex.shape[0], 2), cap)
@@ -317,7 +336,6 @@ def free_gaps(ex: np.ndarray, ey: np.ndarray, echo: np.ndarray, obstacle: np.nda
     gr = y_lo - np.maximum(right, -c[:, 1])
     if contact is not None:
         depth, lateral = contact
-        x_near = np.where(obstacle, ex, np.inf).min(axis=1, initial=np.inf)
         wit = echo if witness is None else echo & witness
         at_depth = wit & ~obstacle & (ex >= (x_near - depth)[:, None]) & (ex <= (x_far - ahead + depth)[:, None])
         touch_l = (at_depth & (ey > y_hi[:, None]) & (np.abs(ey - c[:, :1]) <= lateral)).any(axis=1)
@@ -525,7 +543,7 @@ class Avoidance:
             "slow_span": st.slow_range - st.stop_range if st.slow_range is not None else 1.0,
             "corner": math.hypot(self.front, self.half_width), "reach_tan": math.tan(min(g.a / g.K, 1.5)),
             "contact_depth": float(st.contact_depth) if st.contact_depth is not None else 0.0,
-            "contact_lateral": st.contact_lateral,
+            "contact_lateral": st.contact_lateral, "gap_behind": self._gap_behind(),
         }
         ints = {"legacy": int(st.policy == "legacy"), "keep_near": int(st.keep_near), "swing": int(st.swing_margin is not None),
                 "slow": int(st.slow_range is not None), "samples": 12}
@@ -538,6 +556,10 @@ class Avoidance:
                                              fwd.astype(float), np.sin(beta - v), np.sin(beta + v)]), dtype=float)
         nbi = np.ascontiguousarray(np.stack([self._nb, self._nb_has, self._nb_up]), dtype=np.int64)
         return c, ic, tab, nbi, np.ascontiguousarray(self._nb_bearing, dtype=float)
+
+    def _gap_behind(self) -> float:
+        """How far behind the obstacle's nearest point the gaps' surfaces begin (``settings.gap_window``), m."""
+        return self.front + self.rear if self.settings.gap_window == "footprint" else math.inf
 
     def _echo_points(self, ranges: np.ndarray) -> tuple[np.ndarray, ...]:
         """Echo points (robot frame), which readings had an echo, and each point's lateral extent, (N, n_sonar).
@@ -803,7 +825,7 @@ class Avoidance:
             contact = (float(st.contact_depth), float(st.contact_lateral))
             witness = np.concatenate([self._witness(np.asarray(heading, dtype=float)[rows]),
                                       np.zeros(mx.shape, dtype=bool)], axis=1)
-        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact, witness)
+        gl, gr = free_gaps(px, py, surf, ob, self.rear, st.gap_ahead, cap, extent, contact, witness, self._gap_behind())
         # the side of the robot's axis the whole obstacle (its points' lateral extents) is on: +1 right of it (the
         # robot is on its left), -1 left of it, 0 where it straddles the axis
         o_hi = np.where(ob, extent[1], -np.inf).max(axis=1, initial=-np.inf)

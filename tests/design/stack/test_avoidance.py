@@ -467,3 +467,50 @@ def test_new_avoidance_settings_bad_input():
         AvoidanceSettings(contact_depth=float("nan"))
     with pytest.raises(TypeError, match=r"AvoidanceSettings.keep_near: expected a bool, got 1"):
         AvoidanceSettings(keep_near=1)
+
+
+def test_a_surface_behind_the_footprint_at_the_obstacle_does_not_narrow_its_gap():
+    """gap_window: a pillar beside the body (0.17 m ahead, 0.5 m left) and a cabinet face 0.98 m ahead. With the
+    footprint's 0.511 m length, the pillar is behind the rear once the front reaches the face: the left gap runs to
+    the wall bound (1.6 m); from the rear on (the legacy window) the pillar closes it to 0.33 m."""
+    from corridornav.design.stack.avoidance import free_gaps
+
+    ex = np.array([[0.98, 0.98, 0.17]])
+    ey = np.array([[-0.05, 0.05, 0.48]])
+    echo = np.ones((1, 3), dtype=bool)
+    ob = np.array([[True, True, False]])
+    hi = ey + 0.10
+    cap = np.array([[1.6, 0.8]])
+    gl_rear, gr_rear = free_gaps(ex, ey, echo, ob, 0.301, 0.5, cap, (ey - 0.10, hi))
+    gl, gr = free_gaps(ex, ey, echo, ob, 0.301, 0.5, cap, (ey - 0.10, hi), behind=0.511)
+    assert gl_rear[0] == pytest.approx(0.48 - 0.15) and gl[0] == pytest.approx(1.6 - 0.15)
+    assert gr[0] == gr_rear[0] == pytest.approx(-0.15 + 0.8)
+    # a surface within the footprint's length of the face still bounds the gap
+    ex[0, 2] = 0.98 - 0.45
+    assert free_gaps(ex, ey, echo, ob, 0.301, 0.5, cap, (ey - 0.10, hi), behind=0.511)[0][0] == pytest.approx(0.33)
+
+
+def test_gap_window_settings_agree_between_backends(paper, pioneer):
+    """The compiled stage and the numpy reference bound the gaps by the same window (either setting); a pillar
+    beside the body narrows the left gap only in the legacy window."""
+    scene = [(-1.0, 1.2, 6.0, 1.2), (-1.0, -0.8, 6.0, -0.8), (0.75, -0.8, 0.75, 0.0)]  # a face against the right wall
+    r = _scan(pioneer.sonar, scene, [(0.05, 0.52, 0.2)])
+    out = {}
+    for window in ("footprint", "rear"):
+        for backend in ("compiled", "reference"):
+            av = Avoidance(paper, pioneer.sonar, lane=0.3125,
+                           settings=AvoidanceSettings(gap_window=window, backend=backend), rear=0.301, front=0.21,
+                           half_width=0.2125)
+            av.reset(1)
+            out[window, backend] = av.step(r, np.array([-0.35]), 0.1, bounds=np.array([[1.2, 0.8]]),
+                                           heading=np.zeros(1))
+        for key in ("gap_left", "gap_right", "psi", "x_a", "obstacle"):
+            assert np.array_equal(out[window, "compiled"][key], out[window, "reference"][key]), (window, key)
+    assert out["footprint", "reference"]["obstacle"][0]
+    assert out["footprint", "reference"]["gap_left"][0] > 1.2 > 0.6 > out["rear", "reference"]["gap_left"][0]
+    assert out["footprint", "reference"]["gap_right"][0] == out["rear", "reference"]["gap_right"][0]
+
+
+def test_gap_window_is_validated():
+    with pytest.raises(ValueError, match=r"AvoidanceSettings.gap_window: expected one of footprint, rear, got 'body'"):
+        AvoidanceSettings(gap_window="body")
