@@ -4,7 +4,11 @@ Everything here works on plain float64 arrays; the public modules (:mod:`.sonar`
 validate input and document the meaning. Geometry:
 
 - ``segs``: shape (M, 4), wall segments ``x1, y1, x2, y2`` (polygon edges included);
-- ``circs``: shape (K, 3), circular obstacles ``cx, cy, r``.
+- ``circs``: shape (K, 3), circular obstacles ``cx, cy, r``;
+- or several obstacle layouts of one map stacked, ``segs`` (L, M, 4), ``circs`` (L, K, 3) (and the vertex tables
+  (L, V, ...)), with ``lay`` (N,) int64 the layout of each robot (:func:`.geometry.stack_layouts`): the batch
+  kernels take ``lay`` as their last argument and give robot ``i`` the view ``segs[lay[i]]``
+  (:func:`.geometry.layer`); without ``lay`` they run one map for every robot, compiled as before.
 
 The choice of numba over numpy broadcasting was made by measurement (``benchmarks/bench_sim.py``
 prints both): the broadcast ray cast allocates (rays x segments) temporaries and is ~50x slower.
@@ -22,7 +26,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 from numba import njit, prange
 
-from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb
+from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, layer, point_clearance_nb
 
 _EPS = 1e-12
 
@@ -438,35 +442,36 @@ def _bounce(ox, oy, axx, axy, range_max, wsegs, segs, circs, cos_valid):
 
 @njit(cache=True, inline="always")
 def _phys_buffers(segs, circs, verts):
-    """Scratch buffers of :func:`_sonar_phys_one` for a map (edges, circles, wedge edges, vertex indices), allocated
-    once per batch (serial) or per chunk of robots (multi-threaded)."""
-    m = segs.shape[0]
-    return np.empty((m, 4)), np.empty((circs.shape[0], 3)), np.empty((m, 4)), np.empty(verts.shape[0], dtype=np.int64)
+    """Scratch buffers of :func:`_sonar_phys_one` for a map or stacked layouts (edges, circles, wedge edges, vertex
+    indices; sized by the largest layout), allocated once per batch (serial) or per chunk of robots (multi-threaded)."""
+    m = segs.shape[-2]
+    return np.empty((m, 4)), np.empty((circs.shape[-2], 3)), np.empty((m, 4)), np.empty(verts.shape[-2], dtype=np.int64)
 
 
 @njit(cache=True)
-def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
+def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay=None):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
     bufs = _phys_buffers(segs, circs, verts)
     for i in range(poses.shape[0]):
-        _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out, bufs)
+        _sonar_phys_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), layer(verts, lay, i),
+                        layer(vang, lay, i), layer(vcnt, lay, i), prm, multipath, u_edge, out, bufs)
     return out
 
 
 @njit(cache=True, parallel=True)
-def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
+def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay=None):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
     nch = min(n, _CHUNKS)
     for c in prange(nch):
         bufs = _phys_buffers(segs, circs, verts)
         for i in range(c * n // nch, (c + 1) * n // nch):
-            _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out,
-                            bufs)
+            _sonar_phys_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), layer(verts, lay, i),
+                            layer(vang, lay, i), layer(vcnt, lay, i), prm, multipath, u_edge, out, bufs)
     return out
 
 
-def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
+def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay=None):
     """Echo range of each (robot, transducer) pair in the physical model (:mod:`.sonar`).
 
     Parameters
@@ -483,6 +488,9 @@ def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, p
         at range r is detected with probability edge_p up to edge_full, falling linearly to 0 at edge_range.
     multipath : when nothing echoes, follow the axis ray's specular bounce once.
     u_edge : (N, F) uniforms in [0, 1): the ping's detection draw (edge seen when u < p(r)).
+    lay : (N,) int64, optional
+        Each robot's layout when ``segs``, ``circs``, ``verts``, ``vang``, ``vcnt`` are stacked layouts (a leading
+        axis L; see the module docstring).
 
     Returns
     -------
@@ -496,31 +504,35 @@ def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, p
     against that reference).
     """
     f = _sonar_phys_parallel if poses.shape[0] >= PARALLEL_MIN else _sonar_phys_serial
-    return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge)
+    if lay is None:
+        return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge)
+    return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay)
 
 
 @njit(cache=True)
-def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
+def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay=None):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
-    ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
+    ebuf, cbuf, wbuf = np.empty((segs.shape[-2], 4)), np.empty((circs.shape[-2], 3)), np.empty((segs.shape[-2], 4))
     for i in range(poses.shape[0]):
-        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf)
+        _sonar_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), range_max, cos_valid,
+                   multipath, out, ebuf, cbuf, wbuf)
     return out
 
 
 @njit(cache=True, parallel=True)
-def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
+def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay=None):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
     nch = min(n, _CHUNKS)
     for c in prange(nch):
-        ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
+        ebuf, cbuf, wbuf = np.empty((segs.shape[-2], 4)), np.empty((circs.shape[-2], 3)), np.empty((segs.shape[-2], 4))
         for i in range(c * n // nch, (c + 1) * n // nch):
-            _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf)
+            _sonar_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), range_max, cos_valid,
+                       multipath, out, ebuf, cbuf, wbuf)
     return out
 
 
-def sonar_ranges(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
+def sonar_ranges(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay=None):
     """Echo range of each (robot, transducer) pair.
 
     Parameters
@@ -530,13 +542,17 @@ def sonar_ranges(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, mul
     offsets : (n_rays,) ray angles relative to the transducer axis (beam cone samples).
     cos_valid : cosine of the validity angle; an echo needs cos(angle(axis, -normal)) >= cos_valid.
     multipath : when no ray echoes, follow the axis ray's specular bounce once.
+    lay : (N,) int64, optional
+        Each robot's layout when ``segs`` (L, M, 4) and ``circs`` (L, K, 3) are stacked layouts.
 
     Returns
     -------
     out : (N, F) range; ``inf`` for no echo within range_max.
     """
     f = sonar_ranges_parallel if poses.shape[0] >= PARALLEL_MIN else sonar_ranges_serial
-    return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath)
+    if lay is None:
+        return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath)
+    return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay)
 
 
 @njit(cache=True)
@@ -663,26 +679,28 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
 
 
 @njit(cache=True)
-def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
+def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
+                  lay=None):
     work = np.empty((foot.shape[0], 2))
     for i in range(state.shape[0]):
-        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
-                   work)
+        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, layer(segs, lay, i), layer(circs, lay, i),
+                   foot, pose_fire, enc, clear_min, hit, work)
 
 
 @njit(cache=True, parallel=True)
-def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
+def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
+                    lay=None):
     n = state.shape[0]
     nch = min(n, _CHUNKS)
     for c in prange(nch):
         work = np.empty((foot.shape[0], 2))  # the footprint placed, one per chunk of robots
         for i in range(c * n // nch, (c + 1) * n // nch):
-            _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
-                       clear_min, hit, work)
+            _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, layer(segs, lay, i), layer(circs, lay, i),
+                       foot, pose_fire, enc, clear_min, hit, work)
 
 
 def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
-                 n_active=None):
+                 n_active=None, lay=None):
     """Integrate ``N`` robots over one control period in ``n_sub`` sub-steps.
 
     Parameters (all modified in place unless stated)
@@ -705,10 +723,15 @@ def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, cir
     hit : (N,) out: True where the robot collided in this period (it stops at its last free pose).
     n_active : int, optional
         Number of active robots (chooses the multi-threaded kernel from PARALLEL_MIN up).
+    lay : (N,) int64, optional
+        Each robot's layout when ``segs`` (L, M, 4) and ``circs`` (L, K, 3) are stacked layouts.
     """
     n = state.shape[0] if n_active is None else n_active
     f = _plant_parallel if n >= PARALLEL_MIN else _plant_serial
-    f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
+    if lay is None:
+        f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
+    else:
+        f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit, lay)
 
 
 @njit(cache=True)

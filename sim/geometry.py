@@ -5,7 +5,11 @@ Conventions (as in :mod:`._kernels`):
 - ``segs``: shape (M, 4), wall segments ``x1, y1, x2, y2`` in m (polygon edges included);
 - ``circs``: shape (K, 3), circular obstacles ``cx, cy, r`` in m;
 - a footprint is a simple polygon in the robot frame, shape (V, 2), m (x forward, y left, CCW),
-  placed in the world by a pose ``(x, y, theta)``.
+  placed in the world by a pose ``(x, y, theta)``;
+- several obstacle layouts of one map in one batch (docs/simulator.md, "Several layouts in one batch"): the
+  layouts' arrays stacked, ``segs`` (L, M_max, 4) and ``circs`` (L, K_max, 3), with an int64 ``lay`` (N,) naming
+  each robot's layout (:func:`stack_layouts`, :func:`layer`); a layout with fewer surfaces is padded with
+  entries far outside every map that no reach test lets through (:func:`stack_layouts` says why).
 
 The numba functions (``*_nb``) are the inner loops of the plant and sonar kernels; the numpy
 functions vectorise the same formulas for the Python-level code (events, scenario checks, tests).
@@ -20,14 +24,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 __all__ = [
     "BOX_SLACK",
+    "PAD_BEYOND",
     "box_gap_nb",
     "footprint_clearance_nb",
     "footprint_clearances",
     "footprint_surface_distances",
+    "layer",
     "map_vertices",
     "place_footprint",
     "point_clearance_nb",
@@ -35,10 +42,28 @@ __all__ = [
     "point_segment_distance",
     "seg_point_dist_nb",
     "segment_distances",
+    "stack_layouts",
 ]
 
 
 # ---------------------------------------------------------------------- numba
+
+
+def layer(a, lay, i):  # type: ignore[no-untyped-def]
+    """Robot ``i``'s layout of the geometry ``a``: ``a[lay[i]]`` for stacked layouts (L, ...), ``a`` itself when
+    ``lay`` is None (one map for every robot).
+
+    In compiled code the choice is made when the caller is compiled (an overload on the type of ``lay``), so the
+    one-map kernels run as before and the stacked ones take a view of the layout, never a copy.
+    """
+    return a if lay is None else a[lay[i]]
+
+
+@overload(layer, inline="always")
+def _layer_nb(a, lay, i):  # type: ignore[no-untyped-def]
+    if lay is None or isinstance(lay, (types.NoneType, types.Omitted)):
+        return lambda a, lay, i: a
+    return lambda a, lay, i: a[lay[i]]
 
 
 @njit(cache=True, inline="always")
@@ -58,6 +83,10 @@ def seg_point_dist_nb(px, py, x1, y1, x2, y2):
             u = 1.0
     return math.hypot(wx - u * ex, wy - u * ey)
 
+
+#: How far (m) beyond every coordinate of the maps and start poses the padding of stacked layouts lies
+#: (:func:`stack_layouts`): no robot travels that far in a run, so no reach test lets the padding through.
+PAD_BEYOND = 1e9
 
 #: Slack (m) of the bounding-box pre-tests over the exact distance tests they stand in front of: a pre-test only
 #: rejects what the exact test would reject too (rounding at map scale is ~1e-13 m), so no result bit changes.
@@ -196,11 +225,12 @@ def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
 
 
 @njit(cache=True)
-def _footprint_clearances_nb(poses, foot, radius, segs, circs):
+def _footprint_clearances_nb(poses, foot, radius, segs, circs, lay=None):
     out = np.empty(poses.shape[0])
     work = np.empty((foot.shape[0], 2))
     for i in range(poses.shape[0]):
-        out[i] = footprint_clearance_nb(poses[i, 0], poses[i, 1], poses[i, 2], foot, radius, segs, circs, work)
+        out[i] = footprint_clearance_nb(poses[i, 0], poses[i, 1], poses[i, 2], foot, radius, layer(segs, lay, i),
+                                        layer(circs, lay, i), work)
     return out
 
 
@@ -250,13 +280,68 @@ def place_footprint(pose: np.ndarray, foot: np.ndarray) -> np.ndarray:
     return np.column_stack([x + c * f[:, 0] - s * f[:, 1], y + s * f[:, 0] + c * f[:, 1]])
 
 
-def footprint_clearances(poses: np.ndarray, foot: np.ndarray, segs: np.ndarray, circs: np.ndarray) -> np.ndarray:
-    """Clearance (m) of the footprint at each pose (P, 3) to the nearest surface, shape (P,)."""
+def footprint_clearances(poses: np.ndarray, foot: np.ndarray, segs: np.ndarray, circs: np.ndarray,
+                         lay: np.ndarray | None = None) -> np.ndarray:
+    """Clearance (m) of the footprint at each pose (P, 3) to the nearest surface, shape (P,).
+
+    Parameters
+    ----------
+    poses : ndarray, shape (P, 3)
+    foot : ndarray, shape (V, 2), m
+    segs, circs : ndarray, shapes (M, 4) and (K, 3), m; or stacked layouts (L, M, 4) and (L, K, 3) with ``lay``
+    lay : ndarray of int64, shape (P,), optional
+        The layout of each pose (stacked ``segs`` / ``circs`` only; :func:`stack_layouts`).
+    """
     foot = np.ascontiguousarray(foot, dtype=float)
     radius = float(np.max(np.hypot(foot[:, 0], foot[:, 1])))
-    return _footprint_clearances_nb(np.ascontiguousarray(np.asarray(poses, dtype=float).reshape(-1, 3)), foot, radius,
-                                    np.ascontiguousarray(segs, dtype=float).reshape(-1, 4),
-                                    np.ascontiguousarray(circs, dtype=float).reshape(-1, 3))
+    P = np.ascontiguousarray(np.asarray(poses, dtype=float).reshape(-1, 3))
+    if lay is None:
+        return _footprint_clearances_nb(P, foot, radius, np.ascontiguousarray(segs, dtype=float).reshape(-1, 4),
+                                        np.ascontiguousarray(circs, dtype=float).reshape(-1, 3))
+    return _footprint_clearances_nb(P, foot, radius, np.ascontiguousarray(segs, dtype=float),
+                                    np.ascontiguousarray(circs, dtype=float), _layout_index(lay, len(P), len(segs)))
+
+
+def _layout_index(lay: np.ndarray, n: int, n_layouts: int) -> np.ndarray:
+    """``lay`` as the kernels' C-contiguous int64 (n,), checked against ``n_layouts`` (a bad index would read
+    outside the stacked arrays in compiled code)."""
+    out = np.ascontiguousarray(lay, dtype=np.int64)
+    if out.shape != (n,) or (n and (out.min() < 0 or out.max() >= n_layouts)):
+        raise ValueError(f"footprint_clearances.lay: expected {n} layout indices in 0..{n_layouts - 1}, got shape {out.shape}"
+                         + (f", values {out.min()}..{out.max()}" if out.size else ""))
+    return out
+
+
+def stack_layouts(segments: list[np.ndarray], circles: list[np.ndarray], far: float) -> tuple[np.ndarray, np.ndarray]:
+    """The segments and circles of ``L`` layouts stacked for the kernels: (L, M_max, 4) and (L, K_max, 3).
+
+    A layout with fewer segments (circles) than the most has its rows filled with the point segment
+    ``(far, far, far, far)`` (the circle ``(far, far, 1)``). These are inert: every kernel's reach test (the sonar's
+    culling disc and bounding boxes, the plant's and clearances' pruning by distance) rejects a surface ``far``
+    away before it could be hit or seen, and a candidate that far never wins a nearest-surface minimum while a
+    real surface is nearer. A point segment has no vertex of its own either (:func:`map_vertices` drops its two
+    opposite directions as a flat joint). ``far`` must exceed, by more than any robot travels, every coordinate
+    of the maps and start poses (the runner puts it :data:`PAD_BEYOND` beyond them).
+
+    Parameters
+    ----------
+    segments : list of L ndarray, each shape (M_l, 4), m
+    circles : list of L ndarray, each shape (K_l, 3), m
+    far : float, m
+
+    Returns
+    -------
+    segs : ndarray, shape (L, M_max, 4), m
+    circs : ndarray, shape (L, K_max, 3), m
+    """
+    L = len(segments)
+    segs = np.full((L, max(len(s) for s in segments), 4), float(far))
+    circs = np.full((L, max(len(c) for c in circles), 3), float(far))
+    circs[:, :, 2] = 1.0
+    for j in range(L):
+        segs[j, :len(segments[j])] = segments[j]
+        circs[j, :len(circles[j])] = circles[j]
+    return segs, circs
 
 
 def footprint_surface_distances(pose: np.ndarray, foot: np.ndarray, segs: np.ndarray, circs: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ from corridornav.design.stack.controller import Controller
 from corridornav.design.stack.interface import BatchController, Command, Observation, TrueStateController
 
 from . import _kernels
-from .geometry import footprint_clearances, footprint_surface_distances
+from .geometry import PAD_BEYOND, footprint_clearances, footprint_surface_distances, stack_layouts
 from .odometry import Odometry
 from .result import BatchResult, Event, RunMetrics, SimResult, compute_metrics_batch
 from .sonar import SonarModel, SonarOptions
@@ -269,13 +269,16 @@ class _Inputs:
     starts: np.ndarray  # (N, 3)
     duration: float
     faults: list[list[SonarFault]]
+    layouts: tuple[Scenario, ...]
+    layout_of: np.ndarray  # (N,) int64, index into layouts
+    explicit_layouts: bool  # layouts were passed (robot_meta names each robot's layout)
 
     @property
     def n(self) -> int:
         return len(self.seeds)
 
 
-def _batch_size(n: int | None, seeds: Any, start_poses: Any, gains: Any) -> int:
+def _batch_size(n: int | None, seeds: Any, start_poses: Any, gains: Any, layout_of: Any = None) -> int:
     sizes = []
     if n is not None:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -287,8 +290,11 @@ def _batch_size(n: int | None, seeds: Any, start_poses: Any, gains: Any) -> int:
         sizes.append(len(np.atleast_2d(start_poses)))
     if not isinstance(gains, GainSet):
         sizes.append(len(gains))
+    if layout_of is not None and np.ndim(layout_of) == 1:
+        sizes.append(len(layout_of))
     if len(set(sizes)) > 1:
-        raise ConfigError(f"simulate_batch: inconsistent batch sizes from n / seeds / start_poses / gains: {sizes}")
+        what = "n / seeds / start_poses / gains" + (" / layout_of" if layout_of is not None else "")
+        raise ConfigError(f"simulate_batch: inconsistent batch sizes from {what}: {sizes}")
     return sizes[0] if sizes else 1
 
 
@@ -309,17 +315,92 @@ def _seed_tuple(seeds: int | Sequence[int], n: int) -> tuple[int, ...]:
     return tuple(out)
 
 
-def _start_array(scenario: Scenario, robot: RobotProfile, start_poses: Any, n: int) -> np.ndarray:
+def _start_array(scenario: Scenario, robot: RobotProfile, start_poses: Any, n: int,
+                 layouts: tuple[Scenario, ...] | None = None, layout_of: np.ndarray | None = None) -> np.ndarray:
+    """The start poses (N, 3), each checked in its robot's layout (``layouts[layout_of[i]]``; default ``scenario``)."""
     footprint = robot.footprint
     assert footprint is not None, "RobotProfile.__post_init__ always sets the footprint polygon"
     if start_poses is None:
-        scenario.check_robot(footprint)
-        return np.repeat(scenario.start[None, :], n, axis=0)
-    starts = np.asarray(start_poses, dtype=float).reshape(-1, 3) if np.size(start_poses) % 3 == 0 else None
-    if starts is None or starts.shape != (n, 3) or not np.all(np.isfinite(starts)):
-        raise ConfigError(f"simulate.start_poses: expected finite poses of shape ({n}, 3), got {np.shape(start_poses)}")
-    scenario.check_robot(footprint, starts)
+        starts = np.repeat(scenario.start[None, :], n, axis=0)
+    else:
+        starts = np.asarray(start_poses, dtype=float).reshape(-1, 3) if np.size(start_poses) % 3 == 0 else None
+        if starts is None or starts.shape != (n, 3) or not np.all(np.isfinite(starts)):
+            raise ConfigError(f"simulate.start_poses: expected finite poses of shape ({n}, 3), got {np.shape(start_poses)}")
+    if layouts is None or layout_of is None:
+        scenario.check_robot(footprint, None if start_poses is None else starts)
+        return starts
+    for j, layout in enumerate(layouts):
+        idx = np.flatnonzero(layout_of == j)
+        if idx.size == 0:
+            continue
+        try:
+            # the scenario's start in its own words when it is the default (a layout's start may differ: not used)
+            layout.check_robot(footprint, None if start_poses is None and np.array_equal(layout.start, scenario.start)
+                               else starts[idx])
+        except ConfigError as exc:
+            raise ConfigError(f"simulate_batch.layouts[{j}] ({layout.name!r}): {_renumber(str(exc), idx)}") from exc
     return starts
+
+
+def _renumber(message: str, idx: np.ndarray) -> str:
+    """A :meth:`Scenario.check_robot` message about ``start_poses[k]`` of a subset ``idx``, about the batch's robot."""
+    head, sep, rest = message.partition("start_poses[")
+    k, sep2, tail = rest.partition("]")
+    if not sep or not sep2 or not k.isdigit():
+        return message
+    return f"{head}start_poses[{int(idx[int(k)])}]{tail}"
+
+
+#: The fields of a layout that must equal the scenario's: the task, the reference and the walls are the
+#: scenario's for every robot (the controller, the tracker and the goal test are built from ``scenario``).
+_LAYOUT_FIELDS = ("walls", "mode", "d_wall", "branch", "reference", "goal", "goal_radius", "width")
+
+
+def _same(a: Any, b: Any) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return bool(np.shape(a) == np.shape(b) and np.array_equal(a, b))
+    return bool(a == b)
+
+
+def _check_layouts(scenario: Scenario, layouts: Any, layout_of: Any, n: int) -> tuple[tuple[Scenario, ...], np.ndarray]:
+    """``layouts`` as a tuple of Scenario of ``scenario``'s map and task, ``layout_of`` as int64 (n,) in range."""
+    if layouts is None:
+        lays: tuple[Scenario, ...] = (scenario,)
+    elif isinstance(layouts, (Scenario, str)) or not isinstance(layouts, Sequence):
+        raise ConfigError(f"simulate_batch.layouts: expected a sequence of Scenario (obstacle layouts of the "
+                          f"scenario's map), got {type(layouts).__name__}")
+    else:
+        lays = tuple(layouts)
+        if not lays:
+            raise ConfigError("simulate_batch.layouts: expected at least one Scenario, got an empty sequence")
+    for j, layout in enumerate(lays):
+        if not isinstance(layout, Scenario):
+            raise ConfigError(f"simulate_batch.layouts[{j}]: expected a Scenario, got {type(layout).__name__}")
+        for name in _LAYOUT_FIELDS:
+            mine, theirs = getattr(layout, name), getattr(scenario, name)
+            if not _same(mine, theirs):
+                arrays = isinstance(mine, np.ndarray) or isinstance(theirs, np.ndarray)
+                got = "a different one" if arrays else repr(mine)
+                want = f"the scenario's {name}" + ("" if arrays else f" {theirs!r}")
+                raise ConfigError(f"simulate_batch.layouts[{j}].{name}: expected {want}, got {got} (a layout "
+                                  f"differs from {scenario.name!r} only in its circles and polygons)")
+    if layout_of is None:
+        if len(lays) > 1:
+            raise ConfigError(f"simulate_batch.layout_of: expected the layout index of each of the {n} robot(s) "
+                              f"(layouts has {len(lays)} entries), got None")
+        return lays, np.zeros(n, dtype=np.int64)
+    arr = np.asarray(layout_of)
+    if arr.dtype.kind not in "iu":
+        raise ConfigError(f"simulate_batch.layout_of: expected integer indices into layouts, got dtype {arr.dtype}")
+    if arr.shape != (n,):
+        raise ConfigError(f"simulate_batch.layout_of: expected shape ({n},), got {arr.shape}")
+    bad = np.flatnonzero((arr < 0) | (arr >= len(lays)))
+    if bad.size:
+        raise ConfigError(f"simulate_batch.layout_of[{int(bad[0])}]: expected an index in 0..{len(lays) - 1} "
+                          f"(layouts has {len(lays)} entries), got {int(arr[bad[0]])}")
+    return lays, np.ascontiguousarray(arr, dtype=np.int64)
 
 
 def _fault_lists(faults: Any, n: int, n_sonar: int) -> list[list[SonarFault]]:
@@ -343,7 +424,7 @@ def _fault_lists(faults: Any, n: int, n_sonar: int) -> list[list[SonarFault]]:
 
 def _validate(scenario: Scenario | str, robot: RobotProfile, gains: GainSet | Sequence[GainSet], n: int | None,
               seeds: int | Sequence[int], start_poses: Any, options: SimOptions | None, faults: Any,
-              duration: float | None) -> _Inputs:
+              duration: float | None, layouts: Any = None, layout_of: Any = None) -> _Inputs:
     """Check every argument of :func:`simulate_batch` (naming the field) and expand it to one per robot."""
     scenario = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
     if not isinstance(robot, RobotProfile):
@@ -351,14 +432,16 @@ def _validate(scenario: Scenario | str, robot: RobotProfile, gains: GainSet | Se
     options = options or SimOptions()
     if not isinstance(options, SimOptions):
         raise ConfigError(f"simulate.options: expected a SimOptions, got {type(options).__name__}")
-    size = _batch_size(n, seeds, start_poses, gains)
+    size = _batch_size(n, seeds, start_poses, gains, layout_of)
     seed_tuple = _seed_tuple(seeds, size)
     gains_list = _as_list(gains, size, GainSet, "simulate.gains")
-    starts = _start_array(scenario, robot, start_poses, size)
+    lays, lay = _check_layouts(scenario, layouts, layout_of, size)
+    starts = _start_array(scenario, robot, start_poses, size, *((lays, lay) if layouts is not None else ()))
     t_end = scenario.duration if duration is None else check_number(duration, "simulate.duration", unit="s", positive=True)
     check_memory(size, float(t_end), robot, "simulate_batch")
     return _Inputs(scenario=scenario, robot=robot, options=options, seeds=seed_tuple, gains=gains_list, starts=starts,
-                   duration=float(t_end), faults=_fault_lists(faults, size, robot.sonar.n))
+                   duration=float(t_end), faults=_fault_lists(faults, size, robot.sonar.n), layouts=lays, layout_of=lay,
+                   explicit_layouts=layouts is not None)
 
 
 class _Noise:
@@ -456,6 +539,21 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return v
 
 
+def _stacked_geometry(inp: _Inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' geometry: segments (L, M_max, 4), circles (L, K_max, 3) of the layouts and each robot's layout
+    ``lay`` (N,) int64. One layout is its own arrays with a leading axis of 1 (nothing padded: the kernels compute
+    what they computed on the (M, 4) map, bit for bit)."""
+    lay = inp.layout_of
+    segments = [sc.segments for sc in inp.layouts]
+    circles = [sc.circles for sc in inp.layouts]
+    # the padding's place: beyond every coordinate of the layouts and of the start poses by PAD_BEYOND, farther
+    # than any robot travels in a run (the recordings' memory limit bounds the duration), so no reach test lets it in
+    extent = max([float(np.max(np.abs(a), initial=0.0)) for a in (*segments, *circles)] +
+                 [float(np.max(np.abs(inp.starts[:, :2]), initial=0.0))])
+    segs, circs = stack_layouts(segments, circles, extent + PAD_BEYOND)
+    return segs, circs, lay
+
+
 class _Loop:
     """The closed loop of one batch: the plant, sensors and bookkeeping state, advanced period by period."""
 
@@ -466,9 +564,10 @@ class _Loop:
         self.K = math.ceil(inp.duration / self.dt - 1e-9)
         self.sonar = SonarModel(robot.sonar, inp.options.sonar, self.dt, int(inp.options.n_sub))
         self.odo = Odometry(robot, n, enabled=inp.options.odometry_errors)
-        self.segs = np.ascontiguousarray(inp.scenario.segments)
-        self.circs = np.ascontiguousarray(inp.scenario.circles)
-        self.labels = inp.scenario.surface_labels()
+        self.segs, self.circs, self.lay = _stacked_geometry(inp)
+        #: each layout's own surfaces and their labels (the collision event names the surface of the robot's layout)
+        self.surfaces = [(np.ascontiguousarray(sc.segments), np.ascontiguousarray(sc.circles), sc.surface_labels())
+                         for sc in inp.layouts]
         self.tracker = ReferenceTracker(inp.scenario.reference, n)
         self.noise = _Noise(inp.seeds, max(len(self.sonar.schedule(j)[0]) for j in range(_SCHEDULE_SCAN)),
                             physical=bool(inp.options.sonar.physical))
@@ -509,7 +608,7 @@ class _Loop:
             warm_n, warm_u, warm_e = self.noise.ring(ns)
             allt = np.arange(ns)
             pf = np.ascontiguousarray(np.repeat(self.plant[:, None, :3], ns, axis=1))
-            true = self.sonar.true_ranges(pf, allt, self.segs, self.circs, warm_e)
+            true = self.sonar.true_ranges(pf, allt, self.segs, self.circs, warm_e, self.lay)
             self.held = self._faulted(self.sonar.readings(true, warm_n, warm_u), allt, 0.0)
             self.fresh[:] = True
         self.ctrl.reset(self.n, self.tracker.update(self.plant[:, :3]).copy())
@@ -575,7 +674,7 @@ class _Loop:
         tr.fresh[k] = self.fresh
 
     def _clearance(self, mask: np.ndarray | slice) -> np.ndarray:
-        return footprint_clearances(self.plant[mask, :3], self.foot, self.segs, self.circs)
+        return footprint_clearances(self.plant[mask, :3], self.foot, self.segs, self.circs, self.lay[mask])
 
     def _advance(self, k: int, tk: float, u: np.ndarray, w: np.ndarray) -> None:
         """Period ``k``: the plant's sub-steps, the transducers that fire in it, the encoders."""
@@ -590,7 +689,7 @@ class _Loop:
         pf = np.zeros((n, F, 3))
         n_active = int(np.count_nonzero(self.moving))
         _kernels.plant_period(self.plant, cmdv, self.moving, gw, self.params, int(self.inp.options.n_sub), sub, self.segs,
-                              self.circs, self.foot, pf, self.enc, self.cmin, self.hit, n_active=n_active)
+                              self.circs, self.foot, pf, self.enc, self.cmin, self.hit, n_active=n_active, lay=self.lay)
         self.trace.clearance[k] = self.cmin
         self.enc_speed = self.odo.report(self.enc, self.dt)
         self.fresh = np.zeros((n, self.inp.robot.sonar.n), dtype=bool)
@@ -616,13 +715,13 @@ class _Loop:
         f0 = 4 + self.noise.f_max
         if live is None:
             ue = ud[:, f0:f0 + F] if self.noise.physical else None
-            true = self.sonar.true_ranges(pf, trans, self.segs, self.circs, ue)
+            true = self.sonar.true_ranges(pf, trans, self.segs, self.circs, ue, self.lay)
             rd_all = self._faulted(self.sonar.readings(true, nd[:, 2:2 + F], ud[:, 4:4 + F]), trans, tk)
             self.held[:, trans] = rd_all
             self.fresh[:, trans] = True
             return
         ue = np.ascontiguousarray(ud[live, f0:f0 + F]) if self.noise.physical else None
-        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue)
+        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue, self.lay[live])
         rd_all = np.zeros((self.n, F))
         rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
         rd_all = self._faulted(rd_all, trans, tk)
@@ -631,9 +730,10 @@ class _Loop:
 
     def _collision_event(self, i: int, t: float) -> Event:
         p = self.plant[i, :3]
-        j = int(np.argmin(footprint_surface_distances(p, self.foot, self.segs, self.circs)))
-        return Event(t=t, kind="collision", detail=f"footprint touched {self.labels[j]} at ({p[0]:.3f}, {p[1]:.3f}) m, "
-                     f"heading {math.degrees(p[2]):.1f} deg", surface=self.labels[j], pose=tuple(p.tolist()))
+        segs, circs, labels = self.surfaces[self.lay[i]]
+        j = int(np.argmin(footprint_surface_distances(p, self.foot, segs, circs)))
+        return Event(t=t, kind="collision", detail=f"footprint touched {labels[j]} at ({p[0]:.3f}, {p[1]:.3f}) m, "
+                     f"heading {math.degrees(p[2]):.1f} deg", surface=labels[j], pose=tuple(p.tolist()))
 
     def run(self) -> int:
         """Advance until every robot has stopped (at the latest row ``K``); returns the number of rows used."""
@@ -746,6 +846,9 @@ def _build_result(inp: _Inputs, loop: _Loop, rows: int, ctrl_name: str) -> Batch
     }
     robot_meta = [{"seed": inp.seeds[i], "start": inp.starts[i].tolist(), "gains": inp.gains[i].to_dict(),
                    "faults": [asdict(f) for f in inp.faults[i]]} for i in range(inp.n)]
+    if inp.explicit_layouts:
+        for i, m in enumerate(robot_meta):
+            m["layout"] = inp.layouts[int(inp.layout_of[i])].name
     return BatchResult(t=t, **arrays, length=loop.length, status=loop.status, events=loop.events, metrics=metrics,
                        meta=meta, robot_meta=robot_meta)
 
@@ -762,6 +865,8 @@ def simulate_batch(
     options: SimOptions | None = None,
     faults: Sequence[SonarFault] | Sequence[Sequence[SonarFault]] | None = None,
     duration: float | None = None,
+    layouts: Sequence[Scenario] | None = None,
+    layout_of: Sequence[int] | np.ndarray | None = None,
 ) -> BatchResult:
     """Run ``N`` robots in one scenario at once.
 
@@ -792,6 +897,17 @@ def simulate_batch(
     faults : list of SonarFault, or a list of N such lists, optional
     duration : float, s, optional
         Overrides the scenario's duration.
+    layouts : sequence of Scenario, optional
+        Obstacle layouts of ``scenario``'s map, to run robots in different layouts in one batch: each may
+        differ from ``scenario`` in its ``circles`` and ``polygons`` (and so its segments) only, and in its name,
+        start, duration and description, which are not used (the reference tracker, goal, duration and default
+        start are ``scenario``'s). Default None: every robot in ``scenario``.
+    layout_of : array-like of int, shape (N,), optional
+        The index into ``layouts`` of each robot's layout; required when ``layouts`` has more than one entry
+        (default with one layout: all 0). Robot ``i`` runs in ``layouts[layout_of[i]]``: its sonar, collisions,
+        clearances and collision event (labelled from that layout's ``surface_labels()``), bit for bit the run it
+        has in a batch of that layout alone; ``result.robot_meta[i]["layout"]`` is that layout's name (only when
+        ``layouts`` is given).
 
     Returns
     -------
@@ -800,7 +916,9 @@ def simulate_batch(
     Raises
     ------
     ConfigError
-        Bad input (naming the field): a start pose in a wall, a robot wider than the corridor, ...
+        Bad input (naming the field): a start pose in a wall, a robot wider than the corridor, a layout whose
+        walls / mode / d_wall / branch / reference / goal / goal_radius / width differ from the scenario's,
+        ``layout_of`` missing (several layouts), of the wrong length or type, or an index out of range, ...
 
     Examples
     --------
@@ -811,7 +929,7 @@ def simulate_batch(
     >>> len(b), b.pose.shape[0], b.status
     (2, 2, ['duration', 'duration'])
     """
-    inp = _validate(scenario, robot, gains, n, seeds, start_poses, options, faults, duration)
+    inp = _validate(scenario, robot, gains, n, seeds, start_poses, options, faults, duration, layouts, layout_of)
     ctrl, ctrl_name = _make_controller(controller, inp.gains, inp.robot, inp.scenario)
     loop = _Loop(inp, ctrl)
     rows = loop.run()

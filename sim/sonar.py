@@ -57,7 +57,7 @@ from corridornav.analysis._io import ConfigError, check_number
 from corridornav.design.robot import SonarRing
 
 from . import _kernels
-from .geometry import map_vertices
+from .geometry import PAD_BEYOND, map_vertices
 
 __all__ = ["MODELS", "SonarModel", "SonarOptions", "default_fire_groups"]
 
@@ -195,15 +195,27 @@ class SonarModel:
         return np.array(tr, dtype=np.int64), np.array(sub, dtype=np.int64)
 
     def vertices(self, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The map's vertices and their surface directions (:func:`.geometry.map_vertices`), cached per map."""
-        key = np.ascontiguousarray(segs, dtype=float).tobytes()
+        """The map's vertices and their surface directions (:func:`.geometry.map_vertices`), cached per map.
+
+        ``segs`` (M, 4) gives ``verts`` (V, 2), ``angles`` (V, D), ``count`` (V,). Stacked layouts ``segs``
+        (L, M, 4) (:func:`.geometry.stack_layouts`) give each layout's tables stacked, (L, V_max, 2),
+        (L, V_max, D), (L, V_max): a layout with fewer vertices is padded with vertices :data:`PAD_BEYOND` beyond
+        ``segs``' largest coordinate, with no directions (``count`` 0, angles NaN): the kernels' reach test
+        (:func:`._kernels._cull_vertices`) culls them before they are looked at.
+        """
+        segs = np.ascontiguousarray(segs, dtype=float)
+        key = segs.tobytes() + bytes(str(segs.shape), "ascii")
         if self._features is None or self._features[0] != key:
-            v, a, c = _map_vertices(key, np.shape(segs)[0])
-            self._features = (key, (v.copy(), a.copy(), c.copy()))
+            if segs.ndim == 2:
+                v, a, c = (x.copy() for x in _map_vertices(segs.tobytes(), segs.shape[0]))
+            else:
+                v, a, c = _stack_vertices([_map_vertices(layout.tobytes(), layout.shape[0]) for layout in segs],
+                                          float(np.max(np.abs(segs), initial=0.0)) + PAD_BEYOND)
+            self._features = (key, (v, a, c))
         return self._features[1]
 
     def true_ranges(self, poses: np.ndarray, transducers: np.ndarray, segs: np.ndarray, circs: np.ndarray,
-                    edge_uniform: np.ndarray | None = None) -> np.ndarray:
+                    edge_uniform: np.ndarray | None = None, lay: np.ndarray | None = None) -> np.ndarray:
         """Echo range before noise, shape (N, F); ``inf`` for no echo.
 
         Parameters
@@ -212,23 +224,31 @@ class SonarModel:
             The robot pose at each firing.
         transducers : ndarray, shape (F,)
         segs, circs : ndarray, shapes (M, 4), (K, 3), m
+            The map; or stacked layouts (L, M, 4), (L, K, 3) (:func:`.geometry.stack_layouts`) with ``lay``.
         edge_uniform : ndarray, shape (N, F), optional
             Physical model: each ping's uniform draw for edge detection (an edge at range r is seen
             when the draw is below p(r)). None: every edge with p(r) > 0 is seen.
+        lay : ndarray of int64, shape (N,), optional
+            Stacked layouts: the layout of each robot (C-contiguous int64 with values in ``0..L-1``, as the
+            runner builds it; the compiled kernels index with it unchecked).
         """
+        if (lay is None) != (np.ndim(segs) == 2) or (lay is not None and np.ndim(circs) != 3):
+            raise ConfigError(f"SonarModel.true_ranges: expected segs (M, 4) and circs (K, 3) without lay, or stacked "
+                              f"(L, M, 4) and (L, K, 3) with lay, got shapes {np.shape(segs)}, {np.shape(circs)} and "
+                              f"lay {'None' if lay is None else np.shape(lay)}")
         key = np.asarray(transducers).tobytes()
         tr = self._tr.get(key)
         if tr is None:
             tr = self._tr[key] = np.ascontiguousarray(self.ring.poses[transducers])
         if not self.options.physical:
             return _kernels.sonar_ranges(poses, tr, self.offsets, segs, circs, float(self.ring.range_max), self.cos_valid,
-                                         bool(self.options.multipath))
+                                         bool(self.options.multipath), lay)
         verts, vang, vcnt = self.vertices(segs)
         u = np.zeros(poses.shape[:2]) if edge_uniform is None else np.ascontiguousarray(edge_uniform, dtype=float)
         if u.shape != poses.shape[:2]:
             raise ConfigError(f"SonarModel.true_ranges.edge_uniform: expected shape {poses.shape[:2]}, got {u.shape}")
         return _kernels.sonar_ranges_phys(poses, tr, self.offsets, segs, circs, verts, vang, vcnt, self._prm,
-                                          bool(self.options.multipath), u)
+                                          bool(self.options.multipath), u, lay)
 
     def readings(self, true: np.ndarray, normal: np.ndarray, uniform: np.ndarray) -> np.ndarray:
         """Readings from echo ranges ``true`` (N, F) with standard normals and uniforms of the same shape.
@@ -269,6 +289,23 @@ def _map_vertices(key: bytes, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     for a in out:
         a.flags.writeable = False
     return out
+
+
+def _stack_vertices(tables: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+                    far: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-layout vertex tables (:func:`.geometry.map_vertices`) stacked to (L, V_max, 2), (L, V_max, D), (L, V_max);
+    the padding vertices sit at ``(far, far)``, out of every robot's reach, with no directions."""
+    L = len(tables)
+    vmax = max(len(t[0]) for t in tables)
+    d = tables[0][1].shape[1]
+    verts = np.full((L, vmax, 2), far)
+    angles = np.full((L, vmax, d), np.nan)
+    count = np.zeros((L, vmax), dtype=np.int64)
+    for j, (v, a, c) in enumerate(tables):
+        verts[j, :len(v)] = v
+        angles[j, :len(v)] = a
+        count[j, :len(v)] = c
+    return verts, angles, count
 
 
 def check_ring_options(ring: SonarRing, options: SonarOptions) -> None:
