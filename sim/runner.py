@@ -539,10 +539,17 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return v
 
 
-def _stacked_geometry(inp: _Inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The kernels' geometry: segments (L, M_max, 4), circles (L, K_max, 3) of the layouts and each robot's layout
-    ``lay`` (N,) int64. One layout is its own arrays with a leading axis of 1 (nothing padded: the kernels compute
-    what they computed on the (M, 4) map, bit for bit)."""
+def _stacked_geometry(inp: _Inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The kernels' geometry: the segments (L, M_max, 4) and circles (L, K_max, 3) of the layouts and each robot's
+    layout ``lay`` (N,) int64 (:func:`.geometry.stack_layouts`).
+
+    One layout is the map's own arrays, (M, 4) and (K, 3), with ``lay`` None: the kernels' one-map
+    specialisation, the code that ran before layouts existed, so a batch of one layout costs nothing more and
+    gives the same bits (``tests/sim/test_layouts.py`` checks the stacked kernels against it robot by robot).
+    """
+    if len(inp.layouts) == 1:
+        sc = inp.layouts[0]
+        return np.ascontiguousarray(sc.segments), np.ascontiguousarray(sc.circles), None
     lay = inp.layout_of
     segments = [sc.segments for sc in inp.layouts]
     circles = [sc.circles for sc in inp.layouts]
@@ -674,7 +681,11 @@ class _Loop:
         tr.fresh[k] = self.fresh
 
     def _clearance(self, mask: np.ndarray | slice) -> np.ndarray:
-        return footprint_clearances(self.plant[mask, :3], self.foot, self.segs, self.circs, self.lay[mask])
+        return footprint_clearances(self.plant[mask, :3], self.foot, self.segs, self.circs, self._lay(mask))
+
+    def _lay(self, robots: np.ndarray | slice) -> np.ndarray | None:
+        """The layouts of a subset of the robots (None: one map for all)."""
+        return None if self.lay is None else np.ascontiguousarray(self.lay[robots])
 
     def _advance(self, k: int, tk: float, u: np.ndarray, w: np.ndarray) -> None:
         """Period ``k``: the plant's sub-steps, the transducers that fire in it, the encoders."""
@@ -721,7 +732,7 @@ class _Loop:
             self.fresh[:, trans] = True
             return
         ue = np.ascontiguousarray(ud[live, f0:f0 + F]) if self.noise.physical else None
-        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue, self.lay[live])
+        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue, self._lay(live))
         rd_all = np.zeros((self.n, F))
         rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
         rd_all = self._faulted(rd_all, trans, tk)
@@ -730,7 +741,7 @@ class _Loop:
 
     def _collision_event(self, i: int, t: float) -> Event:
         p = self.plant[i, :3]
-        segs, circs, labels = self.surfaces[self.lay[i]]
+        segs, circs, labels = self.surfaces[int(self.inp.layout_of[i])]
         j = int(np.argmin(footprint_surface_distances(p, self.foot, segs, circs)))
         return Event(t=t, kind="collision", detail=f"footprint touched {labels[j]} at ({p[0]:.3f}, {p[1]:.3f}) m, "
                      f"heading {math.degrees(p[2]):.1f} deg", surface=labels[j], pose=tuple(p.tolist()))

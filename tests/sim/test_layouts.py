@@ -61,7 +61,7 @@ def test_each_robot_runs_as_in_a_batch_of_its_own_layout(pioneer, paper, model, 
     starts, seeds = _batch(layout_of)
     opts = SimOptions(sonar=SonarOptions(model=model))
     assert opts.sonar.physical == (model == "physical")
-    kw = dict(controller=controller, options=opts, duration=7.0)
+    kw = {"controller": controller, "options": opts, "duration": 7.0}
     mixed = simulate_batch(sc, pioneer, paper, seeds=seeds, start_poses=starts, layouts=layouts, layout_of=layout_of,
                            **kw)
     for j, layout in enumerate(layouts):
@@ -106,7 +106,7 @@ def test_a_large_mixed_batch_uses_the_parallel_kernels(pioneer, paper):
 def test_one_layout_and_no_layouts_are_the_same_run(pioneer, paper):
     sc, _ = _layouts()
     starts, seeds = _batch(np.zeros(3, dtype=int), n_per=3)
-    kw = dict(seeds=seeds, start_poses=starts, controller=TrueStateController, duration=3.0)
+    kw = {"seeds": seeds, "start_poses": starts, "controller": TrueStateController, "duration": 3.0}
     plain = simulate_batch(sc, pioneer, paper, **kw)
     one = simulate_batch(sc, pioneer, paper, layouts=[sc], **kw)
     for i in range(3):
@@ -135,7 +135,8 @@ def test_stacked_geometry_is_inert_padding(pioneer):
         assert np.array_equal(verts[j, :len(v)], v) and np.array_equal(vang[j, :len(v)], a, equal_nan=True)
         assert np.array_equal(vcnt[j, :len(v)], c) and not vcnt[j, len(v):].any()
         assert np.all(np.abs(verts[j, len(v):]) > 1e9)  # the padding vertices lie out of every robot's reach
-    with pytest.raises(ValueError, match=r"footprint_clearances\.lay: expected 40 layout indices in 0\.\.2, got shape \(40,\), values 1\.\.3"):
+    with pytest.raises(ValueError, match=r"footprint_clearances\.lay: expected 40 layout indices in 0\.\.2, got shape "
+                                         r"\(40,\), values 1\.\.3"):
         footprint_clearances(poses, pioneer.footprint, segs, circs, np.where(lay == 0, 3, lay))
     with pytest.raises(ConfigError, match=r"SonarModel\.true_ranges: expected segs \(M, 4\) and circs \(K, 3\) "
                                           r"without lay, or stacked"):
@@ -144,28 +145,29 @@ def test_stacked_geometry_is_inert_padding(pioneer):
 
 def _call(pioneer, paper, **kw):
     sc, layouts = _layouts()
-    base = dict(seeds=[0, 1, 2], controller=TrueStateController, duration=0.5, layouts=layouts, layout_of=[0, 1, 2])
+    base = {"seeds": [0, 1, 2], "controller": TrueStateController, "duration": 0.5, "layouts": layouts,
+            "layout_of": [0, 1, 2]}
     base.update(kw)
     return simulate_batch(sc, pioneer, paper, **base)
 
 
 @pytest.mark.parametrize(("kw", "match"), [
-    (dict(layouts=load_scenario("cluttered")), r"simulate_batch\.layouts: expected a sequence of Scenario"),
-    (dict(layouts="cluttered"), r"simulate_batch\.layouts: expected a sequence of Scenario .*got str"),
-    (dict(layouts=[], layout_of=None), r"simulate_batch\.layouts: expected at least one Scenario, got an empty"),
-    (dict(layouts=[load_scenario("cluttered"), "x"], layout_of=[0, 1, 0]),
+    ({"layouts": load_scenario("cluttered")}, r"simulate_batch\.layouts: expected a sequence of Scenario"),
+    ({"layouts": "cluttered"}, r"simulate_batch\.layouts: expected a sequence of Scenario .*got str"),
+    ({"layouts": [], "layout_of": None}, r"simulate_batch\.layouts: expected at least one Scenario, got an empty"),
+    ({"layouts": [load_scenario("cluttered"), "x"], "layout_of": [0, 1, 0]},
      r"simulate_batch\.layouts\[1\]: expected a Scenario, got str"),
-    (dict(layout_of=None), r"simulate_batch\.layout_of: expected the layout index of each of the 3 robot\(s\) "
+    ({"layout_of": None}, r"simulate_batch\.layout_of: expected the layout index of each of the 3 robot\(s\) "
                            r"\(layouts has 3 entries\), got None"),
-    (dict(layout_of=[0, 1]), r"simulate_batch: inconsistent batch sizes from n / seeds / start_poses / gains / "
+    ({"layout_of": [0, 1]}, r"simulate_batch: inconsistent batch sizes from n / seeds / start_poses / gains / "
                              r"layout_of: \[3, 2\]"),
-    (dict(layout_of=[[0, 1, 2]]), r"simulate_batch\.layout_of: expected shape \(3,\), got \(1, 3\)"),
-    (dict(layout_of=[0.0, 1.0, 2.0]), r"simulate_batch\.layout_of: expected integer indices into layouts, got dtype "
+    ({"layout_of": [[0, 1, 2]]}, r"simulate_batch\.layout_of: expected shape \(3,\), got \(1, 3\)"),
+    ({"layout_of": [0.0, 1.0, 2.0]}, r"simulate_batch\.layout_of: expected integer indices into layouts, got dtype "
                                       r"float64"),
-    (dict(layout_of=[True, False, True]), r"simulate_batch\.layout_of: expected integer indices .*got dtype bool"),
-    (dict(layout_of=[0, 3, 1]), r"simulate_batch\.layout_of\[1\]: expected an index in 0\.\.2 \(layouts has 3 "
+    ({"layout_of": [True, False, True]}, r"simulate_batch\.layout_of: expected integer indices .*got dtype bool"),
+    ({"layout_of": [0, 3, 1]}, r"simulate_batch\.layout_of\[1\]: expected an index in 0\.\.2 \(layouts has 3 "
                                 r"entries\), got 3"),
-    (dict(layout_of=[0, 1, -1]), r"simulate_batch\.layout_of\[2\]: expected an index in 0\.\.2 .*got -1"),
+    ({"layout_of": [0, 1, -1]}, r"simulate_batch\.layout_of\[2\]: expected an index in 0\.\.2 .*got -1"),
 ])
 def test_bad_layouts_are_refused_naming_the_field(pioneer, paper, kw, match):
     with pytest.raises(ConfigError, match=match):
@@ -186,7 +188,7 @@ def test_bad_layouts_are_refused_naming_the_field(pioneer, paper, kw, match):
     ("branch", "left", r"layouts\[2\]\.branch: expected the scenario's branch 'straight', got 'left'"),
 ])
 def test_a_layout_of_another_task_or_map_is_refused(pioneer, paper, field, value, match):
-    sc, layouts = _layouts()
+    _, layouts = _layouts()
     bad = (*layouts[:2], replace(layouts[2], **{field: value}))
     with pytest.raises(ConfigError, match=match + r" \(a layout differs from 'cluttered' only in its circles and "
                                                   r"polygons\)"):
@@ -194,7 +196,6 @@ def test_a_layout_of_another_task_or_map_is_refused(pioneer, paper, field, value
 
 
 def test_a_start_inside_an_obstacle_of_its_own_layout_is_refused(pioneer, paper):
-    sc, layouts = _layouts()
     starts = np.array([[0.6, 0.0, 0.0], [2.5, 0.25, 0.0], [0.6, 0.0, 0.0]])  # robot 1: on layout 0's first bin
     with pytest.raises(ConfigError, match=r"simulate_batch\.layouts\[0\] \('cluttered'\): start_poses\[1\]: "
                                           r"expected the robot's footprint .* clear of walls and obstacles"):
