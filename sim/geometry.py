@@ -49,7 +49,7 @@ __all__ = [
 # ---------------------------------------------------------------------- numba
 
 
-def layer(a, lay, i):  # type: ignore[no-untyped-def]
+def layer(a, lay, i):
     """Robot ``i``'s layout of the geometry ``a``: ``a[lay[i]]`` for stacked layouts (L, ...), ``a`` itself when
     ``lay`` is None (one map for every robot).
 
@@ -60,7 +60,7 @@ def layer(a, lay, i):  # type: ignore[no-untyped-def]
 
 
 @overload(layer, inline="always")
-def _layer_nb(a, lay, i):  # type: ignore[no-untyped-def]
+def _layer_nb(a, lay, i):
     if lay is None or isinstance(lay, (types.NoneType, types.Omitted)):
         return lambda a, lay, i: a
     return lambda a, lay, i: a[lay[i]]

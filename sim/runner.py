@@ -321,11 +321,12 @@ def _start_array(scenario: Scenario, robot: RobotProfile, start_poses: Any, n: i
     footprint = robot.footprint
     assert footprint is not None, "RobotProfile.__post_init__ always sets the footprint polygon"
     if start_poses is None:
-        starts = np.repeat(scenario.start[None, :], n, axis=0)
+        starts: np.ndarray = np.repeat(scenario.start[None, :], n, axis=0)
     else:
-        starts = np.asarray(start_poses, dtype=float).reshape(-1, 3) if np.size(start_poses) % 3 == 0 else None
-        if starts is None or starts.shape != (n, 3) or not np.all(np.isfinite(starts)):
+        given = np.asarray(start_poses, dtype=float).reshape(-1, 3) if np.size(start_poses) % 3 == 0 else None
+        if given is None or given.shape != (n, 3) or not np.all(np.isfinite(given)):
             raise ConfigError(f"simulate.start_poses: expected finite poses of shape ({n}, 3), got {np.shape(start_poses)}")
+        starts = given
     if layouts is None or layout_of is None:
         scenario.check_robot(footprint, None if start_poses is None else starts)
         return starts

@@ -143,6 +143,79 @@ def test_stacked_geometry_is_inert_padding(pioneer):
         sm.true_ranges(np.zeros((1, 1, 3)), np.array([0]), segs, circs)
 
 
+def _random_map(rng, m, k):
+    """``m`` random segments (a few sharing endpoints: corners and edges) and ``k`` circles over a 24 m square."""
+    a = rng.uniform(-12, 12, (m, 2))
+    ang = rng.uniform(-np.pi, np.pi, m)
+    ln = rng.uniform(0.3, 4.0, m)
+    segs = np.column_stack([a, a + ln[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])])
+    segs[: m // 5, 2:] = segs[m // 5: 2 * (m // 5), :2]
+    return segs, np.column_stack([rng.uniform(-10, 10, (k, 2)), rng.uniform(0.1, 0.6, k)])
+
+
+@pytest.mark.parametrize("model", ["physical", "legacy"])
+def test_stacked_kernels_equal_the_one_map_kernels(pioneer, model):
+    """Serial and multi-threaded sonar kernels and the plant on three maps of different sizes at once give each
+    robot what the one-map kernels give it on its own map, bit for bit."""
+    from corridornav.sim import _kernels as K
+
+    rng = np.random.default_rng(11)
+    maps = [_random_map(rng, m, k) for m, k in ((30, 4), (18, 7), (25, 0))]
+    segs, circs = stack_layouts([m[0] for m in maps], [m[1] for m in maps], 1e9)
+    n, F = 150, 4
+    lay = rng.integers(0, 3, n)
+    base = np.column_stack([rng.uniform(-10, 10, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    poses = np.ascontiguousarray(base[:, None, :] + rng.normal(0.0, 0.05, (n, F, 3)))
+    u = rng.random((n, F))
+    sm = SonarModel(pioneer.sonar, SonarOptions(model=model), 0.1, 10)
+    tr = np.ascontiguousarray(pioneer.sonar.poses[[0, 3, 7, 12]])
+    prm = sm._prm
+    if model == "physical":
+        stacked = sm.vertices(segs)
+        runs = [K._sonar_phys_serial(poses, tr, sm.offsets, segs, circs, *stacked, prm, True, u, lay),
+                K._sonar_phys_parallel(poses, tr, sm.offsets, segs, circs, *stacked, prm, True, u, lay)]
+    else:
+        runs = [K.sonar_ranges_serial(poses, tr, sm.offsets, segs, circs, prm[0], sm.cos_valid, True, lay),
+                K.sonar_ranges_parallel(poses, tr, sm.offsets, segs, circs, prm[0], sm.cos_valid, True, lay)]
+    echoes = 0
+    for j, (s_j, c_j) in enumerate(maps):
+        idx = lay == j
+        if model == "physical":
+            own = K._sonar_phys_serial(np.ascontiguousarray(poses[idx]), tr, sm.offsets, s_j, c_j, *map_vertices(s_j),
+                                       prm, True, np.ascontiguousarray(u[idx]))
+        else:
+            own = K.sonar_ranges_serial(np.ascontiguousarray(poses[idx]), tr, sm.offsets, s_j, c_j, prm[0],
+                                        sm.cos_valid, True)
+        echoes += int(np.isfinite(own).sum())
+        for out in runs:
+            assert out[idx].tobytes() == own.tobytes()
+    assert echoes > 50  # echoes as well as silences are compared
+    # the plant: one period of the robots driving at the maps' surfaces (collisions and clearances per layout)
+    foot = np.ascontiguousarray(pioneer.footprint, dtype=float)
+    params = np.array([0.01, 1.0, 2.0, 1.5, pioneer.track_width / 2, pioneer.track_width, pioneer.footprint_radius,
+                       1e-3])
+
+    def plant(idx, segs_, circs_, lay_):
+        m = int(idx.sum())
+        st = np.zeros((m, 5))
+        st[:, :3] = base[idx]
+        cmd = np.tile([1.2, 0.3], (m, 1))
+        out = [np.ones(m, dtype=bool), np.zeros((m, 2, 3)), np.zeros((m, 2)), np.zeros(m), np.zeros(m, dtype=bool)]
+        K.plant_period(st, cmd, out[0], np.ones((m, 2)), params, 10, np.array([0, 5]), segs_, circs_, foot, out[1],
+                       out[2], out[3], out[4], n_active=m, lay=lay_)
+        return [st, *out]
+
+    whole = plant(np.ones(n, dtype=bool), segs, circs, lay)
+    hits = 0
+    for j, (s_j, c_j) in enumerate(maps):
+        idx = lay == j
+        own = plant(idx, s_j, c_j, None)
+        hits += int(own[5].sum())
+        for a, b in zip(whole, own, strict=True):
+            assert a[idx].tobytes() == b.tobytes()
+    assert hits > 0 and np.isfinite(whole[4]).sum() > 0
+
+
 def _call(pioneer, paper, **kw):
     sc, layouts = _layouts()
     base = {"seeds": [0, 1, 2], "controller": TrueStateController, "duration": 0.5, "layouts": layouts,
