@@ -180,6 +180,7 @@ class SonarModel:
                               math.cos(ring.beam_width / 2), math.cos(span + self.ray_tolerance),
                               float(options.edge_range), float(options.edge_full), float(options.edge_detect)])
         self._features: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+        self._stacked: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None  # of stacked layouts
         self._tr: dict[bytes, np.ndarray] = {}
         self.slot = (ring.fire_period / len(self.groups)) if (options.firing and ring.fire_period > 0) else 0.0
 
@@ -204,15 +205,17 @@ class SonarModel:
         (:func:`._kernels._cull_vertices`) culls them before they are looked at.
         """
         segs = np.ascontiguousarray(segs, dtype=float)
-        key = segs.tobytes() + bytes(str(segs.shape), "ascii")
-        if self._features is None or self._features[0] != key:
-            if segs.ndim == 2:
-                v, a, c = (x.copy() for x in _map_vertices(segs.tobytes(), segs.shape[0]))
-            else:
-                v, a, c = _stack_vertices([_map_vertices(layout.tobytes(), layout.shape[0]) for layout in segs],
-                                          float(np.max(np.abs(segs), initial=0.0)) + PAD_BEYOND)
-            self._features = (key, (v, a, c))
-        return self._features[1]
+        if segs.ndim == 2:
+            key = segs.tobytes()
+            if self._features is None or self._features[0] != key:
+                v, a, c = _map_vertices(key, segs.shape[0])
+                self._features = (key, (v.copy(), a.copy(), c.copy()))
+            return self._features[1]
+        key = segs.tobytes() + np.array(segs.shape).tobytes()  # the same bytes stack in other shapes
+        if self._stacked is None or self._stacked[0] != key:
+            tables = [_map_vertices(layout.tobytes(), layout.shape[0]) for layout in segs]
+            self._stacked = (key, _stack_vertices(tables, float(np.max(np.abs(segs), initial=0.0)) + PAD_BEYOND))
+        return self._stacked[1]
 
     def true_ranges(self, poses: np.ndarray, transducers: np.ndarray, segs: np.ndarray, circs: np.ndarray,
                     edge_uniform: np.ndarray | None = None, lay: np.ndarray | None = None) -> np.ndarray:
@@ -232,7 +235,7 @@ class SonarModel:
             Stacked layouts: the layout of each robot (C-contiguous int64 with values in ``0..L-1``, as the
             runner builds it; the compiled kernels index with it unchecked).
         """
-        if (lay is None) != (np.ndim(segs) == 2) or (lay is not None and np.ndim(circs) != 3):
+        if (lay is not None or np.ndim(segs) != 2) and ((lay is None) != (np.ndim(segs) == 2) or np.ndim(circs) != 3):
             raise ConfigError(f"SonarModel.true_ranges: expected segs (M, 4) and circs (K, 3) without lay, or stacked "
                               f"(L, M, 4) and (L, K, 3) with lay, got shapes {np.shape(segs)}, {np.shape(circs)} and "
                               f"lay {'None' if lay is None else np.shape(lay)}")
