@@ -5,10 +5,10 @@ validate input and document the meaning. Geometry:
 
 - ``segs``: shape (M, 4), wall segments ``x1, y1, x2, y2`` (polygon edges included);
 - ``circs``: shape (K, 3), circular obstacles ``cx, cy, r``;
-- or several obstacle layouts of one map stacked, ``segs`` (L, M, 4), ``circs`` (L, K, 3) (and the vertex tables
-  (L, V, ...)), with ``lay`` (N,) int64 the layout of each robot (:func:`.geometry.stack_layouts`): the batch
-  kernels take ``lay`` as their last argument and give robot ``i`` the view ``segs[lay[i]]``
-  (:func:`.geometry.layer`); without ``lay`` they run one map for every robot, compiled as before.
+- several obstacle layouts of one map at once (the ``*_stacked_*`` kernels): ``segs`` (L, M, 4), ``circs``
+  (L, K, 3) and the vertex tables (L, V, ...) stacked and padded (:func:`.geometry.stack_layouts`), with ``lay``
+  (N,) int64 the layout of each robot; robot ``i`` works on the views ``segs[lay[i]]``, ``circs[lay[i]]`` with the
+  same per-robot code as the one-map kernels, which are left as they were (a batch of one layout runs them).
 
 The choice of numba over numpy broadcasting was made by measurement (``benchmarks/bench_sim.py``
 prints both): the broadcast ray cast allocates (rays x segments) temporaries and is ~50x slower.
@@ -26,7 +26,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 from numba import njit, prange
 
-from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, layer, point_clearance_nb
+from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb
 
 _EPS = 1e-12
 
@@ -449,25 +449,49 @@ def _phys_buffers(segs, circs, verts):
 
 
 @njit(cache=True)
-def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay=None):
+def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
     bufs = _phys_buffers(segs, circs, verts)
     for i in range(poses.shape[0]):
-        _sonar_phys_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), layer(verts, lay, i),
-                        layer(vang, lay, i), layer(vcnt, lay, i), prm, multipath, u_edge, out, bufs)
+        _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out, bufs)
     return out
 
 
 @njit(cache=True, parallel=True)
-def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay=None):
+def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
     nch = min(n, _CHUNKS)
     for c in prange(nch):
         bufs = _phys_buffers(segs, circs, verts)
         for i in range(c * n // nch, (c + 1) * n // nch):
-            _sonar_phys_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), layer(verts, lay, i),
-                            layer(vang, lay, i), layer(vcnt, lay, i), prm, multipath, u_edge, out, bufs)
+            _sonar_phys_one(i, poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, out,
+                            bufs)
+    return out
+
+
+@njit(cache=True)
+def _sonar_phys_stacked_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay):
+    out = np.empty((poses.shape[0], tr_pose.shape[0]))
+    bufs = _phys_buffers(segs, circs, verts)
+    for i in range(poses.shape[0]):
+        j = lay[i]
+        _sonar_phys_one(i, poses, tr_pose, offsets, segs[j], circs[j], verts[j], vang[j], vcnt[j], prm, multipath,
+                        u_edge, out, bufs)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _sonar_phys_stacked_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay):
+    n = poses.shape[0]
+    out = np.empty((n, tr_pose.shape[0]))
+    nch = min(n, _CHUNKS)
+    for c in prange(nch):
+        bufs = _phys_buffers(segs, circs, verts)
+        for i in range(c * n // nch, (c + 1) * n // nch):
+            j = lay[i]
+            _sonar_phys_one(i, poses, tr_pose, offsets, segs[j], circs[j], verts[j], vang[j], vcnt[j], prm, multipath,
+                            u_edge, out, bufs)
     return out
 
 
@@ -503,32 +527,56 @@ def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, p
     ranges are those of casting every ray against the whole map (``tests/sim/test_kernels.py`` checks it bit for bit
     against that reference).
     """
+    if lay is not None:
+        g = _sonar_phys_stacked_parallel if poses.shape[0] >= PARALLEL_MIN else _sonar_phys_stacked_serial
+        return g(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay)
     f = _sonar_phys_parallel if poses.shape[0] >= PARALLEL_MIN else _sonar_phys_serial
-    if lay is None:
-        return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge)
-    return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay)
+    return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge)
 
 
 @njit(cache=True)
-def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay=None):
+def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
-    ebuf, cbuf, wbuf = np.empty((segs.shape[-2], 4)), np.empty((circs.shape[-2], 3)), np.empty((segs.shape[-2], 4))
+    ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
     for i in range(poses.shape[0]):
-        _sonar_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), range_max, cos_valid,
-                   multipath, out, ebuf, cbuf, wbuf)
+        _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf)
     return out
 
 
 @njit(cache=True, parallel=True)
-def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay=None):
+def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
     nch = min(n, _CHUNKS)
     for c in prange(nch):
-        ebuf, cbuf, wbuf = np.empty((segs.shape[-2], 4)), np.empty((circs.shape[-2], 3)), np.empty((segs.shape[-2], 4))
+        ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
         for i in range(c * n // nch, (c + 1) * n // nch):
-            _sonar_one(i, poses, tr_pose, offsets, layer(segs, lay, i), layer(circs, lay, i), range_max, cos_valid,
-                       multipath, out, ebuf, cbuf, wbuf)
+            _sonar_one(i, poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf)
+    return out
+
+
+@njit(cache=True)
+def sonar_ranges_stacked_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay):
+    out = np.empty((poses.shape[0], tr_pose.shape[0]))
+    ebuf, cbuf, wbuf = np.empty((segs.shape[1], 4)), np.empty((circs.shape[1], 3)), np.empty((segs.shape[1], 4))
+    for i in range(poses.shape[0]):
+        j = lay[i]
+        _sonar_one(i, poses, tr_pose, offsets, segs[j], circs[j], range_max, cos_valid, multipath, out, ebuf, cbuf,
+                   wbuf)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def sonar_ranges_stacked_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay):
+    n = poses.shape[0]
+    out = np.empty((n, tr_pose.shape[0]))
+    nch = min(n, _CHUNKS)
+    for c in prange(nch):
+        ebuf, cbuf, wbuf = np.empty((segs.shape[1], 4)), np.empty((circs.shape[1], 3)), np.empty((segs.shape[1], 4))
+        for i in range(c * n // nch, (c + 1) * n // nch):
+            j = lay[i]
+            _sonar_one(i, poses, tr_pose, offsets, segs[j], circs[j], range_max, cos_valid, multipath, out, ebuf, cbuf,
+                       wbuf)
     return out
 
 
@@ -549,10 +597,11 @@ def sonar_ranges(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, mul
     -------
     out : (N, F) range; ``inf`` for no echo within range_max.
     """
+    if lay is not None:
+        g = sonar_ranges_stacked_parallel if poses.shape[0] >= PARALLEL_MIN else sonar_ranges_stacked_serial
+        return g(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay)
     f = sonar_ranges_parallel if poses.shape[0] >= PARALLEL_MIN else sonar_ranges_serial
-    if lay is None:
-        return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath)
-    return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay)
+    return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath)
 
 
 @njit(cache=True)
@@ -679,24 +728,43 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
 
 
 @njit(cache=True)
-def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
-                  lay=None):
+def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
     work = np.empty((foot.shape[0], 2))
     for i in range(state.shape[0]):
-        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, layer(segs, lay, i), layer(circs, lay, i),
-                   foot, pose_fire, enc, clear_min, hit, work)
+        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
+                   work)
 
 
 @njit(cache=True, parallel=True)
-def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
-                    lay=None):
+def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
     n = state.shape[0]
     nch = min(n, _CHUNKS)
     for c in prange(nch):
         work = np.empty((foot.shape[0], 2))  # the footprint placed, one per chunk of robots
         for i in range(c * n // nch, (c + 1) * n // nch):
-            _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, layer(segs, lay, i), layer(circs, lay, i),
-                       foot, pose_fire, enc, clear_min, hit, work)
+            _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
+                       clear_min, hit, work)
+
+
+@njit(cache=True)
+def _plant_stacked_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
+                          clear_min, hit, lay):
+    work = np.empty((foot.shape[0], 2))
+    for i in range(state.shape[0]):
+        _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs[lay[i]], circs[lay[i]], foot, pose_fire,
+                   enc, clear_min, hit, work)
+
+
+@njit(cache=True, parallel=True)
+def _plant_stacked_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
+                            clear_min, hit, lay):
+    n = state.shape[0]
+    nch = min(n, _CHUNKS)
+    for c in prange(nch):
+        work = np.empty((foot.shape[0], 2))
+        for i in range(c * n // nch, (c + 1) * n // nch):
+            _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs[lay[i]], circs[lay[i]], foot,
+                       pose_fire, enc, clear_min, hit, work)
 
 
 def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
@@ -727,11 +795,12 @@ def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, cir
         Each robot's layout when ``segs`` (L, M, 4) and ``circs`` (L, K, 3) are stacked layouts.
     """
     n = state.shape[0] if n_active is None else n_active
+    if lay is not None:
+        g = _plant_stacked_parallel if n >= PARALLEL_MIN else _plant_stacked_serial
+        g(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit, lay)
+        return
     f = _plant_parallel if n >= PARALLEL_MIN else _plant_serial
-    if lay is None:
-        f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
-    else:
-        f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit, lay)
+    f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
 
 
 @njit(cache=True)

@@ -8,7 +8,7 @@ Conventions (as in :mod:`._kernels`):
   placed in the world by a pose ``(x, y, theta)``;
 - several obstacle layouts of one map in one batch (docs/simulator.md, "Several layouts in one batch"): the
   layouts' arrays stacked, ``segs`` (L, M_max, 4) and ``circs`` (L, K_max, 3), with an int64 ``lay`` (N,) naming
-  each robot's layout (:func:`stack_layouts`, :func:`layer`); a layout with fewer surfaces is padded with
+  each robot's layout (:func:`stack_layouts`); a layout with fewer surfaces is padded with
   entries far outside every map that no reach test lets through (:func:`stack_layouts` says why).
 
 The numba functions (``*_nb``) are the inner loops of the plant and sonar kernels; the numpy
@@ -24,8 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
-from numba.extending import overload
+from numba import njit
 
 __all__ = [
     "BOX_SLACK",
@@ -34,7 +33,6 @@ __all__ = [
     "footprint_clearance_nb",
     "footprint_clearances",
     "footprint_surface_distances",
-    "layer",
     "map_vertices",
     "place_footprint",
     "point_clearance_nb",
@@ -47,23 +45,6 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------- numba
-
-
-def layer(a, lay, i):
-    """Robot ``i``'s layout of the geometry ``a``: ``a[lay[i]]`` for stacked layouts (L, ...), ``a`` itself when
-    ``lay`` is None (one map for every robot).
-
-    In compiled code the choice is made when the caller is compiled (an overload on the type of ``lay``), so the
-    one-map kernels run as before and the stacked ones take a view of the layout, never a copy.
-    """
-    return a if lay is None else a[lay[i]]
-
-
-@overload(layer, inline="always")
-def _layer_nb(a, lay, i):
-    if lay is None or isinstance(lay, (types.NoneType, types.Omitted)):
-        return lambda a, lay, i: a
-    return lambda a, lay, i: a[lay[i]]
 
 
 @njit(cache=True, inline="always")
@@ -225,12 +206,22 @@ def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
 
 
 @njit(cache=True)
-def _footprint_clearances_nb(poses, foot, radius, segs, circs, lay=None):
+def _footprint_clearances_nb(poses, foot, radius, segs, circs):
     out = np.empty(poses.shape[0])
     work = np.empty((foot.shape[0], 2))
     for i in range(poses.shape[0]):
-        out[i] = footprint_clearance_nb(poses[i, 0], poses[i, 1], poses[i, 2], foot, radius, layer(segs, lay, i),
-                                        layer(circs, lay, i), work)
+        out[i] = footprint_clearance_nb(poses[i, 0], poses[i, 1], poses[i, 2], foot, radius, segs, circs, work)
+    return out
+
+
+@njit(cache=True)
+def _footprint_clearances_stacked_nb(poses, foot, radius, segs, circs, lay):
+    """:func:`_footprint_clearances_nb` of stacked layouts (L, M, 4), (L, K, 3): pose ``i`` in layout ``lay[i]``."""
+    out = np.empty(poses.shape[0])
+    work = np.empty((foot.shape[0], 2))
+    for i in range(poses.shape[0]):
+        out[i] = footprint_clearance_nb(poses[i, 0], poses[i, 1], poses[i, 2], foot, radius, segs[lay[i]],
+                                        circs[lay[i]], work)
     return out
 
 
@@ -298,8 +289,9 @@ def footprint_clearances(poses: np.ndarray, foot: np.ndarray, segs: np.ndarray, 
     if lay is None:
         return _footprint_clearances_nb(P, foot, radius, np.ascontiguousarray(segs, dtype=float).reshape(-1, 4),
                                         np.ascontiguousarray(circs, dtype=float).reshape(-1, 3))
-    return _footprint_clearances_nb(P, foot, radius, np.ascontiguousarray(segs, dtype=float),
-                                    np.ascontiguousarray(circs, dtype=float), _layout_index(lay, len(P), len(segs)))
+    return _footprint_clearances_stacked_nb(P, foot, radius, np.ascontiguousarray(segs, dtype=float),
+                                            np.ascontiguousarray(circs, dtype=float),
+                                            _layout_index(lay, len(P), len(segs)))
 
 
 def _layout_index(lay: np.ndarray, n: int, n_layouts: int) -> np.ndarray:

@@ -172,11 +172,11 @@ def test_stacked_kernels_equal_the_one_map_kernels(pioneer, model):
     prm = sm._prm
     if model == "physical":
         stacked = sm.vertices(segs)
-        runs = [K._sonar_phys_serial(poses, tr, sm.offsets, segs, circs, *stacked, prm, True, u, lay),
-                K._sonar_phys_parallel(poses, tr, sm.offsets, segs, circs, *stacked, prm, True, u, lay)]
+        runs = [K._sonar_phys_stacked_serial(poses, tr, sm.offsets, segs, circs, *stacked, prm, True, u, lay),
+                K._sonar_phys_stacked_parallel(poses, tr, sm.offsets, segs, circs, *stacked, prm, True, u, lay)]
     else:
-        runs = [K.sonar_ranges_serial(poses, tr, sm.offsets, segs, circs, prm[0], sm.cos_valid, True, lay),
-                K.sonar_ranges_parallel(poses, tr, sm.offsets, segs, circs, prm[0], sm.cos_valid, True, lay)]
+        runs = [K.sonar_ranges_stacked_serial(poses, tr, sm.offsets, segs, circs, prm[0], sm.cos_valid, True, lay),
+                K.sonar_ranges_stacked_parallel(poses, tr, sm.offsets, segs, circs, prm[0], sm.cos_valid, True, lay)]
     echoes = 0
     for j, (s_j, c_j) in enumerate(maps):
         idx = lay == j
