@@ -235,7 +235,8 @@ class SonarModel:
             Stacked layouts: the layout of each robot (C-contiguous int64 with values in ``0..L-1``, as the
             runner builds it; the compiled kernels index with it unchecked).
         """
-        if (lay is not None or np.ndim(segs) != 2) and ((lay is None) != (np.ndim(segs) == 2) or np.ndim(circs) != 3):
+        if (lay is not None or getattr(segs, "ndim", 2) != 2) and \
+                ((lay is None) != (np.ndim(segs) == 2) or np.ndim(circs) != 3):
             raise ConfigError(f"SonarModel.true_ranges: expected segs (M, 4) and circs (K, 3) without lay, or stacked "
                               f"(L, M, 4) and (L, K, 3) with lay, got shapes {np.shape(segs)}, {np.shape(circs)} and "
                               f"lay {'None' if lay is None else np.shape(lay)}")
