@@ -910,10 +910,9 @@ def simulate_batch(
     duration : float, s, optional
         Overrides the scenario's duration.
     layouts : sequence of Scenario, optional
-        Obstacle layouts of ``scenario``'s map, to run robots in different layouts in one batch: each may
-        differ from ``scenario`` in its ``circles`` and ``polygons`` (and so its segments) only, and in its name,
-        start, duration and description, which are not used (the reference tracker, goal, duration and default
-        start are ``scenario``'s). Default None: every robot in ``scenario``.
+        Obstacle layouts of ``scenario``'s map (docs/simulator.md, "Several layouts in one batch"): each may differ
+        from ``scenario`` only in its ``circles`` and ``polygons`` (and in its name, start, duration, description,
+        not used: the tracker, goal, duration and default start are ``scenario``'s). Default None: ``scenario``.
     layout_of : array-like of int, shape (N,), optional
         The index into ``layouts`` of each robot's layout; required when ``layouts`` has more than one entry
         (default with one layout: all 0). Robot ``i`` runs in ``layouts[layout_of[i]]``: its sonar, collisions,
