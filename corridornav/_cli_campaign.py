@@ -168,7 +168,7 @@ def register(sub: Any) -> None:
     c.add_argument("--seed", type=count("campaign --seed"), default=0, help="root seed of every draw (default 0)")
     c.add_argument("--variants", type=count("campaign --variants", 1), default=None, metavar="L",
                    help="obstacle layouts per map with obstacles, drawn once per seed; the runs are dealt to them "
-                        "in turn (default 10)")
+                        "in turn (default: a fresh layout for every run)")
     c.add_argument("--duration", type=positive("campaign --duration"), default=None, metavar="S",
                    help="override every map's duration, s (default: each map's)")
     c.add_argument("--scheduler", type=scheduler_address, default=None, metavar="tcp://HOST:PORT",

@@ -858,9 +858,11 @@ def _build_result(inp: _Inputs, loop: _Loop, rows: int, ctrl_name: str) -> Batch
     }
     robot_meta = [{"seed": inp.seeds[i], "start": inp.starts[i].tolist(), "gains": inp.gains[i].to_dict(),
                    "faults": [asdict(f) for f in inp.faults[i]]} for i in range(inp.n)]
-    if inp.explicit_layouts:
+    if inp.explicit_layouts:  # a robot's own map: what its run (``result[i]``) records as its scenario
+        maps = [sc.to_dict() for sc in inp.layouts]
         for i, m in enumerate(robot_meta):
             m["layout"] = inp.layouts[int(inp.layout_of[i])].name
+            m["scenario"] = maps[int(inp.layout_of[i])]
     return BatchResult(t=t, **arrays, length=loop.length, status=loop.status, events=loop.events, metrics=metrics,
                        meta=meta, robot_meta=robot_meta)
 
@@ -917,8 +919,9 @@ def simulate_batch(
         The index into ``layouts`` of each robot's layout; required when ``layouts`` has more than one entry
         (default with one layout: all 0). Robot ``i`` runs in ``layouts[layout_of[i]]``: its sonar, collisions,
         clearances and collision event (labelled from that layout's ``surface_labels()``), bit for bit the run it
-        has in a batch of that layout alone; ``result.robot_meta[i]["layout"]`` is that layout's name (only when
-        ``layouts`` is given).
+        has in a batch of that layout alone; ``result.robot_meta[i]["layout"]`` is that layout's name and
+        ``["scenario"]`` its ``to_dict()`` (so ``result[i].meta`` records the robot's own map; only when ``layouts``
+        is given).
 
     Returns
     -------

@@ -34,8 +34,8 @@ def test_claim_fails_on_too_few_runs_and_holds_at_a_loose_target(tmp_path, capsy
     assert data["claim"]["method"] == "statistical" and ev["runs"] == 4 and ev["failures"] == 0
     assert ev["upper_bound"] == pytest.approx(1 - 0.05 ** 0.25) and data["partial"] is False
     assert json.loads((out / "failures.json").read_text()) == []
-    # 4 runs dealt to the first 4 of the map's 10 layouts (its one obstacle moved and resized)
-    assert ev["variants_per_map"] == 10 and ev["layouts"] == ["paper-corridor-clear"] + [f"paper-corridor-clear~{k}"
+    # 4 runs, each on a layout of its own (the built-in one, then its one obstacle moved and resized)
+    assert ev["variants_per_map"] is None and ev["layouts"] == ["paper-corridor-clear"] + [f"paper-corridor-clear~{k}"
                                                                                          for k in (1, 2, 3)]
     # 1 - 0.05^(1/4) = 0.527 <= 0.6: holds, exit 0; the rerun into its own directory is accepted
     assert main(["campaign", *SHORT, "--safety-target", "0.6", "--out", str(out)]) == 0
@@ -49,7 +49,7 @@ def test_failing_runs_are_written_with_their_traces(tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     fails = json.loads((out / "failures.json").read_text())
     assert rc == 1 and data["claim"]["evidence"]["failures"] == len(fails) >= 1
-    # 3 runs dealt to the first 3 of paper-corridor's 10 layouts, named in the claim
+    # 3 runs, each on a layout of its own, named in the claim
     assert data["claim"]["evidence"]["layouts"] == ["paper-corridor", "paper-corridor~1", "paper-corridor~2"]
     assert "3 runs on 3 obstacle layouts" in data["claim"]["detail"]
     assert all(f["status"] in ("collision", "diverged") and f["phase"] for f in fails)

@@ -20,15 +20,17 @@ Randomisation (documented bounds, all from one seeded :class:`numpy.random.Gener
   reference, ``phi = +-phi0`` on it) and leaves out the box's corners, a robot touching the wall and
   heading into it, which no controller can save. ``x0`` is clipped on each map to its clearance
   (corridor half-width or followed-wall distance less the footprint radius, less ``start_margin``).
-* **Obstacles**: layout 0 of a map is the built-in one; layouts ``1..variants-1`` move every obstacle
-  by up to ``ObstacleBounds.along`` along and ``ObstacleBounds.across`` across the reference and scale
-  it about its centre by a factor in ``ObstacleBounds.scale``; a layout that leaves no free gap of
+* **Obstacles**: layout 0 of a map is the built-in one; the others move every obstacle by up to
+  ``ObstacleBounds.along`` along and ``ObstacleBounds.across`` across the reference and scale it about
+  its centre by a factor in ``ObstacleBounds.scale``; a layout that leaves no free gap of
   ``2 r + ObstacleBounds.min_gap_margin`` beside an obstacle (``r``: footprint radius) or that comes
   within ``ObstacleBounds.start_keepout`` of the start is drawn again. A map without obstacles has one
-  layout. The layouts are drawn once per seed and the runs of a map are dealt to them in turn: the
-  runs are independent draws *given* the layouts, so the campaign's bound is on those layouts (10 per
-  map by default: 3, the first default, drew benign ``cluttered`` layouts and hid how often that map
-  defeats the stack; docs/campaign.md).
+  layout. By default (``variants=None``) every run of a map with obstacles has its own layout, so the
+  runs are independent draws of the map family and the campaign's bound is on a fresh layout; with
+  ``variants=L`` the map has ``L`` layouts, drawn once per seed, and its runs are dealt to them in turn:
+  the runs are then independent only *given* those layouts, and the bound is on them (docs/campaign.md,
+  "One layout per run": ten fixed layouts ranked a design above the paper's gains that lost more robots
+  than they did on fresh layouts).
 * **Faults**: a share ``fault_share`` of the robots lose every side-looking sonar (no echo) for
   ``fault_duration`` s. Of those, a share ``hazard_timed_share`` have the fault timed to overlap a
   hazard: it starts when the robot, at the gain-independent ``nominal_speed``, is ``hazard_lead`` m
@@ -199,8 +201,9 @@ class CampaignSpec:
     hazard_timed_share : float
         Fraction of the faulted robots whose fault is timed to overlap a hazard pass.
     fault_duration : float, s
-    variants : int
-        Obstacle layouts per map with obstacles (layout 0: the built-in one; default 10).
+    variants : int or None
+        Obstacle layouts per map with obstacles (layout 0: the built-in one). Default None: one per run, so
+        that the runs are independent draws of the map family (see the module docstring).
     obstacles : ObstacleBounds
     nominal_speed : float, m/s
         Speed used to time the hazard faults (the task's cruise speed; not the gains', so that
@@ -220,7 +223,7 @@ class CampaignSpec:
     fault_share: float = 0.25
     hazard_timed_share: float = 0.5
     fault_duration: float = 3.0
-    variants: int = 10
+    variants: int | None = None
     obstacles: ObstacleBounds = field(default_factory=ObstacleBounds)
     nominal_speed: float = 0.3
     hazard_lead: float = 1.0
@@ -234,6 +237,8 @@ class CampaignSpec:
         object.__setattr__(self, "maps", maps)
         for name in ("runs", "seed", "variants"):
             v = getattr(self, name)
+            if name == "variants" and v is None:
+                continue
             low = 0 if name == "seed" else 1
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 kind = "non-negative" if low == 0 else "positive"
@@ -371,9 +376,25 @@ def _surface_distance(sc: Scenario, pts: np.ndarray) -> np.ndarray:
         dc = np.hypot(pts[:, None, 0] - c[None, :, 0], pts[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
         out = np.minimum(out, np.min(dc, axis=1))
     if sc.polygons:  # a point inside a polygon is inside an obstacle
-        inside = np.array([sc.inside_polygon(float(x), float(y)) is not None for x, y in pts])
+        inside = np.zeros(len(pts), dtype=bool)
+        for poly in sc.polygons:
+            inside |= _in_polygon(pts, np.asarray(poly, dtype=float))
         out = np.where(inside, 0.0, out)
     return out
+
+
+def _in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """The even-odd rule of :func:`corridornav.sim.geometry.point_in_polygon` for points (P, 2) at once, (P,) bool
+    (the same arithmetic per edge, so the same answers)."""
+    px, py = pts[:, 0], pts[:, 1]
+    inside = np.zeros(len(pts), dtype=bool)
+    for i in range(len(poly)):
+        (x1, y1), (x2, y2) = poly[i], poly[(i + 1) % len(poly)]
+        if y1 == y2:
+            continue  # a horizontal edge never straddles py
+        cross = (y1 > py) != (y2 > py)
+        inside ^= cross & (px < x1 + (py - y1) * (x2 - x1) / (y2 - y1))
+    return inside
 
 
 def _widest_gap(sc: Scenario, centre: np.ndarray, normal: np.ndarray, half_span: float, step: float = 0.01) -> float:
@@ -662,7 +683,7 @@ class CampaignResult:
         return simulate_batch(sc, self.robot, self.gains, seeds=[rec.seed],
                               start_poses=_start_poses(sc, np.array([rec.x0]), np.array([rec.phi0])),
                               controller=self.controller or estimated_controller, options=self.options or SimOptions(),
-                              faults=faults, duration=self.spec.duration)[0]
+                              faults=faults, duration=self.spec.duration, layouts=(sc,))[0]  # recorded as in a chunk
 
     def worst(self) -> RunRecord:
         """A failed run if any, else the run with the smallest clearance."""
@@ -722,8 +743,8 @@ def _hazard_times(sc: Scenario, spec: CampaignSpec) -> list[float]:
 def _draw_map(name: str, map_index: int, n: int, first_index: int, spec: CampaignSpec, robot: RobotProfile) -> _MapDraws:
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, map_index]))
     base = load_scenario(name)
-    # a map without obstacles has one layout (its variants would all be the built-in map)
-    variants = spec.variants if len(base.circles) + len(base.polygons) else 1
+    # a map without obstacles has one layout (its variants would all be the built-in map); by default a run each
+    variants = (max(n, 1) if spec.variants is None else spec.variants) if len(base.circles) + len(base.polygons) else 1
     layouts = [base] + [vary_obstacles(base, rng, spec.obstacles, robot.half_width, label=v)
                         for v in range(1, variants)]
     layout_of = np.arange(n) % variants
@@ -814,7 +835,7 @@ def _overlapped(sc: Scenario, res: SimResult, fault: tuple[float, float] | None)
 
 def _record(chunk: CampaignChunk, res: SimResult, j: int) -> RunRecord:
     """The record of run ``j`` of ``chunk`` (``res``: its simulation with one gain set)."""
-    sc, fault = chunk.layout, chunk.faults[j]
+    sc, fault = chunk.layouts[int(chunk.layout_of[j])], chunk.faults[j]
     status = str(res.status)
     pos = np.asarray(res.pose[-1, :2], dtype=float)
     t_end = float(res.t[-1])
@@ -847,7 +868,8 @@ DEFAULT_CHUNK = 256
 
 @dataclass(frozen=True)
 class CampaignChunk:
-    """One unit of campaign work: some runs of one obstacle layout, simulated for every gain set in one batch.
+    """One unit of campaign work: some runs of one map (each in its obstacle layout), simulated for every gain set in
+    one batch (:func:`corridornav.sim.simulate_batch` with ``layouts``).
 
     Everything a worker needs travels in the chunk (nothing is looked up on the worker but the code).
 
@@ -857,8 +879,10 @@ class CampaignChunk:
         Position in the campaign's chunk list.
     map : str
         The map's name in the spec.
-    layout : Scenario
-        The obstacle layout run.
+    layouts : tuple of Scenario
+        The obstacle layouts of the map that the chunk's runs use (layout 0 of the batch is its base scenario).
+    layout_of : ndarray of int, shape (m,)
+        Each run's layout, an index into ``layouts``.
     index : ndarray of int, shape (m,)
         Campaign-wide run indices (:attr:`RunRecord.index`).
     seeds : ndarray of int, shape (m,)
@@ -883,7 +907,8 @@ class CampaignChunk:
 
     number: int
     map: str
-    layout: Scenario
+    layouts: tuple[Scenario, ...]
+    layout_of: np.ndarray
     index: np.ndarray
     seeds: np.ndarray
     x0: np.ndarray
@@ -927,10 +952,10 @@ def run_chunk(chunk: CampaignChunk) -> ChunkOutcome:
     m, side = len(chunk.index), _side_transducers(chunk.robot)
     fl = [[SonarFault(side, *f)] if f is not None and side else [] for f in chunk.faults]
     gl = list(chunk.gains)
-    batch = simulate_batch(chunk.layout, chunk.robot, [g for g in gl for _ in range(m)],
+    batch = simulate_batch(chunk.layouts[0], chunk.robot, [g for g in gl for _ in range(m)],
                            seeds=[int(s) for s in chunk.seeds] * len(gl), start_poses=np.tile(chunk.starts, (len(gl), 1)),
                            controller=chunk.controller, options=chunk.options, faults=fl * len(gl),
-                           duration=chunk.duration)
+                           duration=chunk.duration, layouts=chunk.layouts, layout_of=np.tile(chunk.layout_of, len(gl)))
     records = tuple(tuple(_record(chunk, batch[gi * m + j], j) for j in range(m)) for gi in range(len(gl)))
     return ChunkOutcome(number=chunk.number, records=records, batch=batch if chunk.keep_trace else None)
 
@@ -952,8 +977,9 @@ def campaign_chunks(gains: Sequence[GainSet], robot: RobotProfile, spec: Campaig
                     keep_traces: bool = False) -> list[CampaignChunk]:
     """The campaign cut into chunks of at most ``chunk`` robots (runs x gain sets; at least one run each).
 
-    A layout's runs are cut in index order; the chunks are then interleaved round-robin over the layouts (map 1
-    layout 0, map 2 layout 0, ..., map 1 layout 1, ...), so that a campaign stopped early has covered every map.
+    A map's runs are cut in index order (a chunk holds the runs of several layouts of its map, simulated in one
+    batch); the chunks are then interleaved round-robin over the maps (map 1 chunk 0, map 2 chunk 0, ..., map 1
+    chunk 1, ...), so that a campaign stopped early has covered every map.
 
     Parameters
     ----------
@@ -971,19 +997,22 @@ def campaign_chunks(gains: Sequence[GainSet], robot: RobotProfile, spec: Campaig
         Numbered in order; together they hold every run of the spec exactly once.
     """
     per_chunk = max(1, _check_chunk(chunk) // len(gains))
-    lanes: dict[tuple[int, int], list[dict[str, Any]]] = {}
+    lanes: list[list[dict[str, Any]]] = []
     first = 0
     for mi, (name, n) in enumerate(spec.runs_per_map().items()):
         dr = _draw_map(name, mi, n, first, spec, robot)
         first += n
-        for li, sc in enumerate(dr.layouts):
-            sel = np.flatnonzero(dr.layout_of == li)
-            poses = _start_poses(sc, dr.x0[sel], dr.phi0[sel]) if sel.size else np.zeros((0, 3))
-            lanes[li, mi] = ([{"map": name, "layout": sc, "index": dr.index[part], "seeds": dr.seeds[part],
-                           "x0": dr.x0[part], "phi0": dr.phi0[part], "starts": poses[lo:lo + per_chunk],
-                           "faults": tuple(dr.faults[i] for i in part), "timed": dr.timed[part]}
-                          for lo in range(0, sel.size, per_chunk) for part in [sel[lo:lo + per_chunk]]])
-    order = [c for row in itertools.zip_longest(*(lanes[k] for k in sorted(lanes))) for c in row if c is not None]
+        # the start poses of a map's layouts are the same (they differ in their obstacles only)
+        poses = _start_poses(dr.layouts[0], dr.x0, dr.phi0) if n else np.zeros((0, 3))
+        lane = []
+        for lo in range(0, n, per_chunk):
+            part = np.arange(lo, min(n, lo + per_chunk))
+            used, local = np.unique(dr.layout_of[part], return_inverse=True)
+            lane.append({"map": name, "layouts": tuple(dr.layouts[int(u)] for u in used), "layout_of": local.reshape(-1),
+                         "index": dr.index[part], "seeds": dr.seeds[part], "x0": dr.x0[part], "phi0": dr.phi0[part],
+                         "starts": poses[part], "faults": tuple(dr.faults[i] for i in part), "timed": dr.timed[part]})
+        lanes.append(lane)
+    order = [c for row in itertools.zip_longest(*lanes) for c in row if c is not None]
     return [CampaignChunk(number=k, gains=tuple(gains), robot=robot, options=options or SimOptions(),
                           controller=controller, duration=spec.duration, keep_trace=keep_traces, **c)
             for k, c in enumerate(order)]
@@ -1075,7 +1104,7 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
                     done[k] = outcome
                     if progress is not None:
                         runs = sum(len(chunks[j].index) for j in done)
-                        progress(f"{chunks[k].layout.name} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
+                        progress(f"{chunks[k].map} ({len(done)}/{len(chunks)} chunks, {runs}/{spec.runs} runs)")
                     stopped = False
                     while stop is not None and prefix in done and not stopped:
                         prefix += 1
@@ -1096,16 +1125,18 @@ def _merge(gl: list[GainSet], robot: RobotProfile, spec: CampaignSpec, chunks: l
            done: Mapping[int, ChunkOutcome], options: SimOptions | None, controller: Callable[..., Any]) -> list[CampaignResult]:
     """Each gain set's result from the completed chunks, records in run-index order."""
     partial = len(done) < len(chunks)
-    layouts = tuple({c.layout.name: c.layout for c in chunks}.values())
+    layouts = tuple({sc.name: sc for c in chunks for sc in c.layouts}.values())
     out = []
     for gi, g in enumerate(gl):
         runs = tuple(sorted((r for k in sorted(done) for r in done[k].records[gi]), key=lambda r: r.index))
         traces = []
         for k in sorted(done):
             batch = done[k].batch
-            if batch is not None:
-                m = len(chunks[k].index)
-                traces.append((chunks[k].layout, batch, np.arange(gi * m, (gi + 1) * m), chunks[k].index))
+            if batch is not None:  # one entry per layout of the chunk: its rows of gain set gi's robots
+                ck = chunks[k]
+                for li, sc in enumerate(ck.layouts):
+                    sel = np.flatnonzero(ck.layout_of == li)
+                    traces.append((sc, batch, gi * len(ck.index) + sel, ck.index[sel]))
         out.append(CampaignResult(spec=spec, gains=g, robot=robot, runs=runs, traces=tuple(traces), partial=partial,
                                   layouts=layouts, options=options or SimOptions(), controller=controller))
     return out

@@ -80,9 +80,10 @@ def campaign_section(c: CampaignResult, title: str, sid: str = "campaign", figur
     s = Section(sid, title)
     sp = c.spec
     ob = sp.obstacles
+    per = "a fresh obstacle layout per run" if sp.variants is None else f"{sp.variants} obstacle layouts per map"
     s.p(f"{c.n_runs} runs over {len(sp.maps)} maps ({', '.join(sp.maps)}), seed {sp.seed}. Starts uniform on "
         f"|x_tilde|/{sp.envelope[0]:.3g} m + |phi|/{math.degrees(sp.envelope[1]):.3g} deg <= 1 (clipped to each map's "
-        f"clearance); {sp.variants} obstacle layouts per map (the built-in one, then obstacles moved up to "
+        f"clearance); {per} (the built-in one, then obstacles moved up to "
         f"{ob.along:g} m along and {ob.across:g} m across the path and scaled by {ob.scale[0]:g}-{ob.scale[1]:g}); "
         f"{100 * sp.fault_share:g} % of robots lose every side sonar for {sp.fault_duration:g} s, "
         f"{100 * sp.hazard_timed_share:g} % of those timed to an obstacle or corner pass; sensor noise, specular "

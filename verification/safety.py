@@ -154,11 +154,19 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
     if evidence["partial"]:
         detail = f"partial campaign (interrupted: {n} of {spec.runs} planned runs ran; N is what ran). " + detail
     return Claim(id=SAFETY_CLAIM_ID, statement=_STATEMENT, holds=holds, margin=target - bound, method="statistical",
-                 detail=detail, assumptions=("runs are independent draws of the campaign's distribution (maps, starts, "
-                                             "faults, noise) given its obstacle layouts (CampaignSpec.variants per map, "
-                                             "drawn once per seed): the bound is on those layouts, not on a fresh one",
-                                             "the simulator's sonar, odometry and plant models"),
+                 detail=detail, assumptions=(_independence(spec), "the simulator's sonar, odometry and plant models"),
                  evidence=evidence)
+
+
+def _independence(spec: Any) -> str:
+    """What the runs are independent draws of: the map family (a fresh layout per run) or the drawn layouts."""
+    if spec.variants is None:
+        return ("runs are independent draws of the campaign's distribution (maps, obstacle layouts, starts, faults, "
+                "noise): every run of a map with obstacles has a layout of its own (CampaignSpec.variants = None), so the "
+                "bound is on a fresh layout of the maps' family (CampaignSpec.obstacles)")
+    return ("runs are independent draws of the campaign's distribution (maps, starts, faults, noise) given its obstacle "
+            f"layouts ({spec.variants} per map with obstacles, CampaignSpec.variants, drawn once per seed): the bound is "
+            "on those layouts, not on a fresh one")
 
 
 def undecided_safety_claim(target: float, confidence: float = 0.95) -> Claim:

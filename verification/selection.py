@@ -442,6 +442,9 @@ class SpecCampaign:
 
     #: :func:`select_design` may pass ``stop`` (a candidate's campaign ends once it cannot qualify).
     early_stop = True
+    #: Runs per chunk (times the gain sets run together): ``stop`` is decided chunk by chunk, so a candidate that
+    #: has failed is dropped after a few runs of every map, not after whole maps (a map's layouts share its chunks).
+    runs_per_chunk = 10
 
     def prefetch(self, gains: Sequence[GainSet], seed: int, stop: Callable[[Sequence[Any]], bool] | None = None) -> list[Any]:
         """Run the campaign of every gain set in ``gains`` on the draws of ``seed``; the raw CampaignResults.
@@ -460,7 +463,7 @@ class SpecCampaign:
         todo = [g for g in gains if not stored(g)]
         if todo:
             results = run_campaigns(todo, self.robot, replace(self.spec, seed=seed), progress=self.progress, stop=stop,
-                                    executor=self.executor)
+                                    executor=self.executor, chunk=self.runs_per_chunk * len(todo))
             for g, r in zip(todo, results, strict=True):
                 self._done[(id(g), seed)] = (g, r)  # keep g alive so its id stays unique
         return [self._done[(id(g), seed)][1] for g in gains]

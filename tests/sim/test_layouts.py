@@ -70,6 +70,7 @@ def test_each_robot_runs_as_in_a_batch_of_its_own_layout(pioneer, paper, model, 
         for jj, i in enumerate(idx):
             _assert_same_run(mixed, i, alone, jj)
             assert mixed.robot_meta[i]["layout"] == layout.name
+            assert mixed[i].meta["scenario"] == layout.to_dict()  # a robot's run records its own map
     # the layouts matter: the same start and seed read different ranges in each layout
     first = [int(np.flatnonzero(layout_of == j)[0]) for j in range(3)]
     assert all(np.array_equal(starts[first[0]], starts[i]) and seeds[first[0]] == seeds[i] for i in first)

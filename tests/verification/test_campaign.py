@@ -1,6 +1,7 @@
 """The campaign: common random numbers, the start envelope, randomised layouts, hazard-timed faults, bad input."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -180,15 +181,29 @@ def test_narrowest_corner_of_the_campaign_maps():
     assert narrowest_corner(CampaignSpec(runs=1, maps=("paper-corridor",))) is None  # a straight corridor has none
 
 
+def _layout_runs(spec: CampaignSpec) -> dict[str, int]:
+    from corridornav.verification.campaign import campaign_chunks
+
+    per: dict[str, int] = {}
+    for c in campaign_chunks([load_gains("paper")], ROBOT, spec):
+        for li, sc in enumerate(c.layouts):
+            per[sc.name] = per.get(sc.name, 0) + int(np.count_nonzero(c.layout_of == li))
+    return per
+
+
 def test_layouts_per_map_follow_variants_and_obstacle_free_maps_have_one():
     from corridornav.verification.campaign import campaign_chunks
 
     spec = CampaignSpec(maps=("cluttered", "l-turn"), runs=24, seed=2, variants=4, duration=5.0)
-    names = [c.layout.name for c in campaign_chunks([load_gains("paper")], ROBOT, spec)]
-    assert sorted(set(names)) == ["cluttered", "cluttered~1", "cluttered~2", "cluttered~3", "l-turn"]
-    assert names.count("l-turn") == 1  # one layout, one chunk (not 4 chunks of the same map)
-    # the runs of a map with obstacles are dealt to its layouts in turn: 12 runs, 3 per layout
-    per = {n: sum(len(c.index) for c in campaign_chunks([load_gains("paper")], ROBOT, spec) if c.layout.name == n)
-           for n in set(names)}
-    assert per == {"cluttered": 3, "cluttered~1": 3, "cluttered~2": 3, "cluttered~3": 3, "l-turn": 12}
-    assert CampaignSpec().variants == 10
+    # the runs of a map with obstacles are dealt to its layouts in turn: 12 runs, 3 per layout; l-turn has one
+    assert _layout_runs(spec) == {"cluttered": 3, "cluttered~1": 3, "cluttered~2": 3, "cluttered~3": 3, "l-turn": 12}
+    chunks = campaign_chunks([load_gains("paper")], ROBOT, spec)
+    assert [c.map for c in chunks] == ["cluttered", "l-turn"]  # a map's layouts share its chunk (one batch)
+    # by default every run of a map with obstacles has a layout of its own: runs independent over the map family
+    assert CampaignSpec().variants is None
+    fresh = _layout_runs(CampaignSpec(maps=("cluttered", "l-turn"), runs=24, seed=2, duration=5.0))
+    assert fresh == {"cluttered": 1, **{f"cluttered~{k}": 1 for k in range(1, 12)}, "l-turn": 12}
+    layouts = {sc.name: sc for c in campaign_chunks([load_gains("paper")], ROBOT, replace(spec, variants=None))
+               for sc in c.layouts}
+    centres = {tuple(np.round(sc.circles[:, :2].ravel(), 9)) for n, sc in layouts.items() if n.startswith("cluttered")}
+    assert len(centres) == 12  # twelve different layouts, not one drawn twelve times
