@@ -84,9 +84,10 @@ def main() -> None:
     robot, task = load_robot("pioneer-2dx"), load_task("paper-corridor")
     tuned = load_gains(args.gains) if args.gains else tune_gains(robot, task).gains
     spec = campaign_spec_for(task, robot, runs=runs, seed=args.seed)
+    layouts = "a fresh layout per run" if spec.variants is None else f"{spec.variants} layouts per map"
     print(f"campaign: {runs} runs over {', '.join(spec.maps)}; seed {spec.seed}; envelope |x_tilde| <= "
-          f"{spec.envelope[0]:.3g} m, |phi| <= {math.degrees(spec.envelope[1]):.3g} deg (diamond); {spec.variants} "
-          f"layouts per map; {100 * spec.fault_share:g} % faulted, {100 * spec.hazard_timed_share:g} % of those "
+          f"{spec.envelope[0]:.3g} m, |phi| <= {math.degrees(spec.envelope[1]):.3g} deg (diamond); {layouts} "
+          f"on maps with obstacles; {100 * spec.fault_share:g} % faulted, {100 * spec.hazard_timed_share:g} % of those "
           "hazard-timed")
     print(f"gains: paper; {tuned.name} (k1 = {tuned.k1:.4g}, k2 = {tuned.k2:.4g}, a1 = {tuned.a1:.4g}, "
           f"a2 = {tuned.a2:.4g}, k = {tuned.k:.4g})")
