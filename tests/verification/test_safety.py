@@ -78,3 +78,18 @@ def test_claim_holds_only_with_enough_runs():
     assert not bad.holds and bad.evidence["failed_runs"][0]["phase"] == "obstacle pass"
     assert bad.evidence["upper_bound"] == pytest.approx(clopper_pearson_upper(2, 400))
     assert np.isfinite(bad.margin) and bad.margin < 0
+
+
+def test_the_claim_says_what_its_runs_are_independent_draws_of():
+    """A fresh layout per run (the default): a bound on the map family; L fixed layouts: a bound on those layouts."""
+    from dataclasses import replace
+
+    fresh = _Fake(300, 0)
+    assert fresh.spec.variants is None
+    text = deployed_safety_claim(fresh, 0.01).assumptions[0]
+    assert "a layout of its own" in text and "fresh layout of the maps' family" in text
+    fixed = _Fake(300, 0)
+    fixed.spec = replace(fixed.spec, variants=10)
+    text = deployed_safety_claim(fixed, 0.01).assumptions[0]
+    assert "10 per map with obstacles" in text and "not on a fresh one" in text
+    assert deployed_safety_claim(fixed, 0.01).evidence["variants_per_map"] == 10
