@@ -371,21 +371,31 @@ def map_vertices(segs: np.ndarray, tol: float = 1e-6, max_dirs: int = 8) -> tupl
     pts: list[np.ndarray] = []
     dirs: list[list[float]] = []
 
+    seen: dict[tuple[float, float], int] = {}
+
     def index(p: np.ndarray) -> int:
+        # an endpoint met before exactly: its answer (the first vertex within tol; a stored vertex has no earlier
+        # one within tol, or it would not have been stored); else the scan
+        key = (float(p[0]), float(p[1]))
+        if key in seen:
+            return seen[key]
         for j, q in enumerate(pts):
             if abs(p[0] - q[0]) <= tol and abs(p[1] - q[1]) <= tol:
+                seen[key] = j
                 return j
         pts.append(p)
         dirs.append([])
+        seen[key] = len(pts) - 1
         return len(pts) - 1
 
     for x1, y1, x2, y2 in segs:
         a = math.atan2(y2 - y1, x2 - x1) % (2 * math.pi)
         dirs[index(np.array([x1, y1]))].append(a)
         dirs[index(np.array([x2, y2]))].append((a + math.pi) % (2 * math.pi))
+    # every vertex against every segment at once (the same elementwise arithmetic as one segment_distances call each)
+    dist = point_segment_distance(np.array(pts, dtype=float).reshape(-1, 1, 2), segs[None, :, :2], segs[None, :, 2:])
     for j, p in enumerate(pts):
-        d = segment_distances(p, segs)
-        for m in np.flatnonzero(d <= tol):
+        for m in np.flatnonzero(dist[j] <= tol):
             x1, y1, x2, y2 = segs[m]
             if math.hypot(p[0] - x1, p[1] - y1) > tol and math.hypot(p[0] - x2, p[1] - y2) > tol:
                 a = math.atan2(y2 - y1, x2 - x1) % (2 * math.pi)

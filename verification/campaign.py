@@ -401,12 +401,34 @@ def _widest_gap(sc: Scenario, centre: np.ndarray, normal: np.ndarray, half_span:
     """Longest free run (m) of a robot-centre-free line across the map through ``centre``."""
     s = np.arange(-half_span, half_span + step, step)
     pts = centre[None, :] + s[:, None] * normal[None, :]
-    free = _surface_distance(sc, pts) > step
-    best = run = 0
-    for f in free:
-        run = run + 1 if f else 0
-        best = max(best, run)
+    free = _surface_distance(_near(sc, pts, step), pts) > step
+    # the longest run of True: between consecutive blocked points (the ends count as blocked)
+    edges = np.flatnonzero(np.concatenate([[True], ~free, [True]]))
+    best = int(np.max(np.diff(edges)) - 1) if edges.size > 1 else 0
     return best * step
+
+
+def _near(sc: Scenario, pts: np.ndarray, reach: float) -> Scenario:
+    """``sc``'s segments and circles whose bounding boxes come within ``reach`` of the points' box (the
+    others are farther than ``reach`` from every point, so whether a point is within ``reach`` of a surface is
+    unchanged); polygons are kept whole (their inside test)."""
+    lo, hi = pts.min(axis=0) - reach, pts.max(axis=0) + reach
+    w = sc.segments
+    keep = ((np.minimum(w[:, 0], w[:, 2]) <= hi[0]) & (np.maximum(w[:, 0], w[:, 2]) >= lo[0])
+            & (np.minimum(w[:, 1], w[:, 3]) <= hi[1]) & (np.maximum(w[:, 1], w[:, 3]) >= lo[1]))
+    c = sc.circles
+    near_c = ((c[:, 0] + c[:, 2] >= lo[0]) & (c[:, 0] - c[:, 2] <= hi[0]) & (c[:, 1] + c[:, 2] >= lo[1])
+              & (c[:, 1] - c[:, 2] <= hi[1]))
+    return _Surfaces(segments=w[keep], circles=c[near_c], polygons=sc.polygons)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class _Surfaces:
+    """What :func:`_surface_distance` reads of a scenario: its segments (walls and polygon edges), circles, polygons."""
+
+    segments: np.ndarray
+    circles: np.ndarray
+    polygons: tuple[np.ndarray, ...]
 
 
 def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBounds, half_width: float,
