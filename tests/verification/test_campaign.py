@@ -207,3 +207,28 @@ def test_layouts_per_map_follow_variants_and_obstacle_free_maps_have_one():
                for sc in c.layouts}
     centres = {tuple(np.round(sc.circles[:, :2].ravel(), 9)) for n, sc in layouts.items() if n.startswith("cluttered")}
     assert len(centres) == 12  # twelve different layouts, not one drawn twelve times
+
+
+def test_widest_gap_equals_the_full_scan():
+    """_widest_gap tests each line against the surfaces near it only: the same answer as every surface, scanned."""
+    from corridornav.verification.campaign import _widest_gap
+
+    def full(sc, centre, normal, half_span, step=0.01):
+        s = np.arange(-half_span, half_span + step, step)
+        free = _surface_distance(sc, centre[None, :] + s[:, None] * normal[None, :]) > step
+        best = run = 0
+        for f in free:
+            run = run + 1 if f else 0
+            best = max(best, run)
+        return best * step
+
+    rng = np.random.default_rng(3)
+    for name in ("cluttered", "paper-corridor"):
+        sc = load_scenario(name)
+        x0, y0, x1, y1 = sc.bounds
+        for _ in range(60):
+            c = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+            a = rng.uniform(0.0, math.pi)
+            n = np.array([math.cos(a), math.sin(a)])
+            h = rng.uniform(0.3, 3.0)
+            assert _widest_gap(sc, c, n, h) == full(sc, c, n, h)
