@@ -83,3 +83,18 @@ def test_point_in_polygon_against_shapely():
     for x, y in rng.uniform(-0.5, 2.5, (300, 2)):
         assert point_in_polygon(x, y, poly) == sp.contains(Point(x, y))
     assert shapely.is_valid(sp)
+
+
+def test_map_vertices_merges_endpoints_within_tol_and_keeps_the_first():
+    """Endpoints within ``tol`` are one vertex (the first met), however often they recur; farther ones are two."""
+    from corridornav.sim.geometry import map_vertices
+
+    e = 4e-7  # within tol = 1e-6
+    segs = np.array([[0.0, 0.0, 1.0, 0.0], [1.0 + e, e, 1.0, 1.0], [1.0, 1.0, 0.0, 1.0], [0.0, 1.0, 0.0, 0.0],
+                     [1.0 + e, e, 2.0, 0.0]])
+    v, _, c = map_vertices(segs)
+    corner = [j for j in range(len(v)) if abs(v[j, 0] - 1.0) < 1e-5 and abs(v[j, 1]) < 1e-5]
+    assert len(corner) == 1 and tuple(v[corner[0]]) == (1.0, 0.0)  # the first endpoint met stands for the others
+    assert c[corner[0]] == 3  # west, north and east leave it
+    far = np.array([[0.0, 0.0, 1.0, 0.0], [1.0 + 3e-6, 0.0, 1.0, 1.0]])
+    assert len(map_vertices(far)[0]) == 4  # 3e-6 apart: two vertices
