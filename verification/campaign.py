@@ -362,7 +362,7 @@ def _corner_point(sc: Scenario) -> np.ndarray | None:
     return np.asarray(sc.reference[j + 1], dtype=float)
 
 
-def _surface_distance(sc: Scenario, pts: np.ndarray) -> np.ndarray:
+def _surface_distance(sc: Scenario | _Surfaces, pts: np.ndarray) -> np.ndarray:
     """Distance from each point (shape (P, 2)) to the nearest wall or obstacle surface, shape (P,)."""
     segs = sc.segments
     a, b = segs[None, :, :2], segs[None, :, 2:]
@@ -408,7 +408,7 @@ def _widest_gap(sc: Scenario, centre: np.ndarray, normal: np.ndarray, half_span:
     return best * step
 
 
-def _near(sc: Scenario, pts: np.ndarray, reach: float) -> Scenario:
+def _near(sc: Scenario, pts: np.ndarray, reach: float) -> _Surfaces:
     """``sc``'s segments and circles whose bounding boxes come within ``reach`` of the points' box (the
     others are farther than ``reach`` from every point, so whether a point is within ``reach`` of a surface is
     unchanged); polygons are kept whole (their inside test)."""
@@ -419,7 +419,7 @@ def _near(sc: Scenario, pts: np.ndarray, reach: float) -> Scenario:
     c = sc.circles
     near_c = ((c[:, 0] + c[:, 2] >= lo[0]) & (c[:, 0] - c[:, 2] <= hi[0]) & (c[:, 1] + c[:, 2] >= lo[1])
               & (c[:, 1] - c[:, 2] <= hi[1]))
-    return _Surfaces(segments=w[keep], circles=c[near_c], polygons=sc.polygons)  # type: ignore[return-value]
+    return _Surfaces(segments=w[keep], circles=c[near_c], polygons=sc.polygons)
 
 
 @dataclass(frozen=True)
