@@ -56,10 +56,11 @@ FLOAT_CONSTANTS = (
     "reach_tan",  # tan(min(a / K, 1.5)), Python's math
     "contact_depth", "contact_lateral",
     "gap_behind",  # the gaps' surfaces begin this far behind the obstacle's nearest point (inf: at -rear)
+    "reroute",  # a latched side yields to a gap wider by this (inf: only when its own gap is too narrow)
 )
 (_DMIN, _DMAX, _A, _B, _K, _KPSI, _GAMMA, _RMAX, _VALID, _LANE, _SAME, _MEMR, _MEMT, _PASS, _REAR, _FRONT, _HW, _RADIUS,
  _AHEAD, _HYST, _TIE, _FLIP, _RELATCH_A, _DECIDE_AK, _RELATCH_AK, _STUCK, _SWING, _STOP, _SPAN, _CORNER, _REACH_TAN,
- _CDEPTH, _CLAT, _BEHIND) = range(34)
+ _CDEPTH, _CLAT, _BEHIND, _REROUTE) = range(35)
 
 #: Names of the int constants, in the order of the array ``ic``.
 INT_CONSTANTS = ("legacy", "keep_near", "swing", "slow", "samples")
@@ -553,9 +554,9 @@ def _decide_side(f_t, f_r, gl, gr, ns, near_any, front_any, hit_l, hit_r, speed,
                  dt, fz, k):  # pragma: no cover - compiled
     """One robot of ``Avoidance._free_space``: ``(side, stuck, committed, refused)`` after this period.
 
-    ``k``: the constants ``(gap_hysteresis, 2 lane, tie, decide a/K, stuck_time, relatch a/K, keep_near)``.
+    ``k``: the constants ``(gap_hysteresis, 2 lane, tie, decide a/K, stuck_time, relatch a/K, keep_near, reroute)``.
     """
-    h, fits, tie_k, decide_ak, stuck_time, relatch_ak, keep_near = k
+    h, fits, tie_k, decide_ak, stuck_time, relatch_ak, keep_near, reroute = k
     # equal gaps: away from the echoes' side (sign f_r) unless they are symmetric, then the tie-break
     even = _sign(f_r) if abs(f_r) > tie_k * f_t else tie
     by_gap = 1.0 if gl > gr + h else (-1.0 if gr > gl + h else even)
@@ -565,7 +566,8 @@ def _decide_side(f_t, f_r, gl, gr, ns, near_any, front_any, hit_l, hit_r, speed,
     deciding = episode and front_any and (side == 0.0 or x_a <= decide_ak)
     g_cur = gl if side > 0.0 else gr
     g_oth = gr if side > 0.0 else gl
-    blocked = side != 0.0 and g_cur < fits and g_oth >= fits and g_oth > g_cur + h and episode and front_any
+    blocked = (side != 0.0 and ((g_cur < fits and g_oth > g_cur + h) or g_oth > g_cur + reroute) and g_oth >= fits
+               and episode and front_any)
     new = by_gap if deciding else (-side if blocked else side)
     refused = side != 0.0 and new == -side and (hit_l if new > 0.0 else hit_r)
     if refused:
@@ -584,7 +586,7 @@ def _decide_side(f_t, f_r, gl, gr, ns, near_any, front_any, hit_l, hit_r, speed,
 def free_space(dt, c, ic, sn, bn, bh, force, has_force, x_a, side, stuck, committed, fo, bo):  # pragma: no cover
     """``Avoidance._free_space``'s side: by the wider gap, kept, flipped when blocked, refused, committed, released."""
     n = x_a.shape[0]
-    k = (c[_HYST], 2.0 * c[_LANE], c[_TIE], c[_DECIDE_AK], c[_STUCK], c[_RELATCH_AK], ic[_KEEP_NEAR] != 0)
+    k = (c[_HYST], 2.0 * c[_LANE], c[_TIE], c[_DECIDE_AK], c[_STUCK], c[_RELATCH_AK], ic[_KEEP_NEAR] != 0, c[_REROUTE])
     for i in range(n):
         fz = force[i] if has_force else 0.0
         side[i], stuck[i], committed[i], refused = _decide_side(

@@ -160,6 +160,13 @@ class AvoidanceSettings:
         cabinet's wall side; docs/controller.md, "Which surfaces bound a gap"). ``rear``: every surface from the
         robot's rear on (the first free-space build), kept for comparison. Surfaces beside the body still
         refuse a flip that would swing the footprint into them (``swing_margin``).
+    reroute : float or None, m
+        ``free-space``: once decided, the side yields to the other gap when that one fits (``2 lane``) and is wider
+        by this much (default 0.3 m), at any time of the episode; without it (``None``) the side yields only when
+        its own gap has become too narrow for the robot. The gaps first measured about an obstacle can miss what
+        narrows them: a surface beside the body inside the window at first sight (the pillar just passed, when a
+        cabinet ahead comes into view) or the wall side of an obstacle against a wall, which no transducer sees
+        (docs/controller.md, "When the side yields"). The flip still has to pass ``swing_margin``.
     memory_time : float, s
         A remembered obstacle point is forgotten after this long (default 10 s; odometric drift).
     memory_range : float, m
@@ -224,6 +231,7 @@ class AvoidanceSettings:
     gap_hysteresis: float = 0.10
     gap_ahead: float = 0.5
     gap_window: str = "footprint"
+    reroute: float | None = 0.3
     memory_time: float = 10.0
     memory_range: float = 2.0
     pass_margin: float = 0.10
@@ -259,6 +267,9 @@ class AvoidanceSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AvoidanceSettings.{name}: expected a non-negative number in {unit}, got {v!r}")
+        if self.reroute is not None and not (isinstance(self.reroute, (int, float)) and not isinstance(self.reroute, bool)
+                                             and math.isfinite(self.reroute) and self.reroute >= 0):
+            raise ValueError(f"AvoidanceSettings.reroute: expected None or a non-negative number in m, got {self.reroute!r}")
         if self.contact_depth is not None and not (isinstance(self.contact_depth, (int, float))
                                                     and math.isfinite(self.contact_depth) and self.contact_depth >= 0):
             raise ValueError(f"AvoidanceSettings.contact_depth: expected None or a non-negative number in m, "
@@ -544,6 +555,7 @@ class Avoidance:
             "corner": math.hypot(self.front, self.half_width), "reach_tan": math.tan(min(g.a / g.K, 1.5)),
             "contact_depth": float(st.contact_depth) if st.contact_depth is not None else 0.0,
             "contact_lateral": st.contact_lateral, "gap_behind": self._gap_behind(),
+            "reroute": float(st.reroute) if st.reroute is not None else math.inf,
         }
         ints = {"legacy": int(st.policy == "legacy"), "keep_near": int(st.keep_near), "swing": int(st.swing_margin is not None),
                 "slow": int(st.slow_range is not None), "samples": 12}
@@ -763,7 +775,11 @@ class Avoidance:
         g_cur = np.where(self.side > 0, gl, gr)
         g_oth = np.where(self.side > 0, gr, gl)
         # (only toward a gap the robot fits through: flipping between two narrow gaps reverses psi back and forth)
-        blocked = (self.side != 0) & (g_cur < fits) & (g_oth >= fits) & (g_oth > g_cur + h) & episode & front_any
+        # ... and, with settings.reroute, to one wider by that much: the gaps first measured about an obstacle can
+        # miss what narrows them (a surface beside the body in the window at first sight, a wall side never seen)
+        reroute = math.inf if st.reroute is None else float(st.reroute)
+        blocked = ((self.side != 0) & (((g_cur < fits) & (g_oth > g_cur + h)) | (g_oth > g_cur + reroute))
+                   & (g_oth >= fits) & episode & front_any)
         side = np.where(deciding, by_gap, np.where(blocked, -self.side, self.side))
         # no flip whose turn would swing the footprint (the rear overhang) into a surface beside the body
         refused = (self.side != 0) & (side == -self.side) & np.where(side > 0, hit_l, hit_r)

@@ -1,4 +1,5 @@
 
+import math
 import numpy as np
 import pytest
 from corridornav.analysis.bounds import avoidance_sup
@@ -514,3 +515,44 @@ def test_gap_window_settings_agree_between_backends(paper, pioneer):
 def test_gap_window_is_validated():
     with pytest.raises(ValueError, match=r"AvoidanceSettings.gap_window: expected one of footprint, rear, got 'body'"):
         AvoidanceSettings(gap_window="body")
+
+
+@pytest.mark.parametrize("reroute,flips", [(0.3, True), (None, False), (2.0, False)])
+def test_a_latched_side_yields_to_a_much_wider_gap(paper, pioneer, reroute, flips):
+    """reroute: well into a right swerve (the side no longer re-decided), an obstacle whose left gap is wider than
+    its right one by more than ``reroute`` flips the side, although the right gap still fits the robot; without
+    ``reroute`` (or with a larger one) the side is kept. Both backends agree."""
+    r = _scan(pioneer.sonar, _hall(2.4), [(0.9, -0.3, 0.2)])
+    out = {}
+    for backend in ("compiled", "reference"):
+        st = AvoidanceSettings(reroute=reroute, backend=backend)
+        av = Avoidance(paper, pioneer.sonar, lane=0.3125, settings=st, rear=0.301, front=0.21, half_width=0.2125)
+        av.reset(1)
+        av.side[:] = -1.0
+        av.x_a[:] = 0.4
+        out[backend] = av.step(r, np.zeros(1), 0.1)
+    for key in ("gap_left", "gap_right", "psi", "x_a", "swing_refused"):
+        assert np.array_equal(out["compiled"][key], out["reference"][key]), key
+    o = out["reference"]
+    assert o["gap_right"][0] >= 2 * 0.3125 and o["gap_left"][0] > o["gap_right"][0] + 0.4
+    assert o["gap_left"][0] < o["gap_right"][0] + 2.0
+    assert (np.sign(o["psi"][0]) > 0) == flips
+
+
+def test_reroute_keeps_the_side_for_a_gap_only_a_little_wider(paper, pioneer):
+    """The obstacle 0.1 m nearer the axis: the left gap is wider by less than 0.3 m, the right swerve goes on."""
+    r = _scan(pioneer.sonar, _hall(2.4), [(0.9, -0.2, 0.2)])
+    av = Avoidance(paper, pioneer.sonar, lane=0.3125, settings=AvoidanceSettings(), rear=0.301, front=0.21,
+                   half_width=0.2125)
+    av.reset(1)
+    av.side[:] = -1.0
+    av.x_a[:] = 0.4
+    o = av.step(r, np.zeros(1), 0.1)
+    assert o["gap_right"][0] + 0.1 < o["gap_left"][0] < o["gap_right"][0] + 0.3
+    assert np.sign(o["psi"][0]) < 0
+
+
+def test_reroute_is_validated():
+    for bad in (-0.1, math.nan, "0.3", True):
+        with pytest.raises(ValueError, match=r"AvoidanceSettings.reroute: expected None or a non-negative number in m"):
+            AvoidanceSettings(reroute=bad)
