@@ -265,6 +265,20 @@ def _choose(cands: list[Any], paper: Any, evaluator: SpecCampaign | None, screen
     return next(c for c in cands if c.gains is sel.gains), sel
 
 
+def _screened(selection: Selection | dict[str, Any] | None, chosen: Any) -> int:
+    """How many gain sets ran the campaign's draws to choose ``chosen`` (it included): the candidates whose campaign
+    ran, the chosen one at least (the paper's gains only set the success to match and are not counted)."""
+    if isinstance(selection, Selection):
+        ran = [v.name for v in selection.verdicts if v.runs > 0]
+    elif isinstance(selection, dict):
+        diag = selection.get("diagnosis")
+        cands = selection.get("candidates") or (diag.get("candidates", ()) if isinstance(diag, dict) else ())
+        ran = [v.get("name") for v in cands if v.get("runs", 0) > 0]
+    else:
+        return 1
+    return max(1, len(set(ran) | {chosen.name}))
+
+
 def reported_candidate(cands: Sequence[Any], exc: DesignInfeasibleError, screen: Callable[[Any], Sequence[str]]) -> Any:
     """The candidate a design none of whose candidates qualifies reports: the lowest bound of the campaigns as run
     (``exc.diagnosis`` of :func:`select_design`; a candidate's campaign stops once it cannot qualify), then the
@@ -537,8 +551,8 @@ def _run_design(robot: RobotProfile, task: Task, claim: OutputDir, *, campaign: 
         scen = timed("built-in scenarios (designed)", lambda: run_scenarios(gains, robot, seed=seed))
     if camp_p is not None:
         paper_rep = with_claim(paper_rep, deployed_safety_claim(camp_p, target), camp_p)
-    rep = with_claim(rep, deployed_safety_claim(camp, target), camp) if camp is not None else with_claim(
-        rep, undecided_safety_claim(target))
+    rep = with_claim(rep, deployed_safety_claim(camp, target, screened=_screened(selection, chosen)), camp) \
+        if camp is not None else with_claim(rep, undecided_safety_claim(target))
     if camp_p is None:
         paper_rep = with_claim(paper_rep, undecided_safety_claim(target))
     roa = timed("empirical region of attraction", lambda: empirical_roa(gains, rep.limits))

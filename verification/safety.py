@@ -101,7 +101,7 @@ _STATEMENT = ("the deployed stack's per-run failure probability on the campaign'
 
 
 def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95, max_listed: int = 20,
-                          rerun: str = "corridornav design --campaign {n}") -> Claim:
+                          rerun: str = "corridornav design --campaign {n}", screened: int = 1) -> Claim:
     """The claim ``deployed_safety`` (method ``statistical``) from a campaign result.
 
     Parameters
@@ -116,6 +116,13 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         Failed runs listed in the claim's evidence (all are counted).
     rerun : str
         The command suggested when the runs are too few (``{n}``: the runs needed).
+    screened : int
+        How many gain sets (this one included) were run on these same draws to choose this one (``corridornav
+        design`` tries its candidates fastest first and keeps the first that qualifies). The bound's confidence is
+        that of a gain set fixed before the draws; with ``screened = k > 1`` the claim says so, and its evidence gives
+        the Bonferroni family-wise confidence ``1 - k (1 - confidence)`` that the chosen set's bound holds. The verdict
+        is still the bound against the target (the selection rule of the design, docs/campaign.md, "Choosing on the
+        same draws").
 
     Returns
     -------
@@ -151,11 +158,22 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         "partial": bool(getattr(campaign, "partial", False)), "runs_planned": spec.runs,
         "layouts": layouts, "variants_per_map": spec.variants,
     }
+    assumptions = [_independence(spec), "the simulator's sonar, odometry and plant models"]
+    if not (isinstance(screened, int) and not isinstance(screened, bool) and screened >= 1):
+        raise ValueError(f"deployed_safety_claim.screened: expected a whole number >= 1, got {screened!r}")
+    if screened > 1:
+        family = max(0.0, 1.0 - screened * (1.0 - confidence))
+        evidence["screened_candidates"] = screened
+        evidence["family_confidence_bonferroni"] = family
+        assumptions.append(
+            f"these gains were chosen among {screened} gain sets run on the same draws (the first that qualified): the "
+            f"{100 * confidence:g} % is that of a gain set fixed in advance; that the chosen set's bound holds has "
+            f"family-wise confidence >= {100 * family:g} % (Bonferroni). Confirm on fresh draws: corridornav campaign "
+            f"--gains gains.toml --runs {n} --seed <another seed>")
     if evidence["partial"]:
         detail = f"partial campaign (interrupted: {n} of {spec.runs} planned runs ran; N is what ran). " + detail
     return Claim(id=SAFETY_CLAIM_ID, statement=_STATEMENT, holds=holds, margin=target - bound, method="statistical",
-                 detail=detail, assumptions=(_independence(spec), "the simulator's sonar, odometry and plant models"),
-                 evidence=evidence)
+                 detail=detail, assumptions=tuple(assumptions), evidence=evidence)
 
 
 def _independence(spec: Any) -> str:

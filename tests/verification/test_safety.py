@@ -93,3 +93,42 @@ def test_the_claim_says_what_its_runs_are_independent_draws_of():
     text = deployed_safety_claim(fixed, 0.01).assumptions[0]
     assert "10 per map with obstacles" in text and "not on a fresh one" in text
     assert deployed_safety_claim(fixed, 0.01).evidence["variants_per_map"] == 10
+
+
+def test_a_gain_set_chosen_among_several_on_the_same_draws_says_so():
+    """screened = k > 1: the claim names the selection and the Bonferroni family-wise confidence 1 - 0.05 k; the
+    verdict is still the bound against the target; k = 1 (a gain set fixed in advance) adds nothing."""
+    alone = deployed_safety_claim(_Fake(300, 0), 0.01)
+    assert len(alone.assumptions) == 2 and "screened_candidates" not in alone.evidence
+    four = deployed_safety_claim(_Fake(300, 0), 0.01, screened=4)
+    assert four.holds == alone.holds and four.margin == alone.margin
+    assert four.evidence["screened_candidates"] == 4
+    assert four.evidence["family_confidence_bonferroni"] == pytest.approx(0.80)
+    assert "chosen among 4 gain sets run on the same draws" in four.assumptions[-1]
+    assert ">= 80 %" in four.assumptions[-1] and "--seed" in four.assumptions[-1]
+    many = deployed_safety_claim(_Fake(300, 0), 0.01, screened=30)
+    assert many.evidence["family_confidence_bonferroni"] == 0.0
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match=r"deployed_safety_claim.screened: expected a whole number >= 1"):
+            deployed_safety_claim(_Fake(300, 0), 0.01, screened=bad)
+
+
+def test_screened_counts_the_candidates_whose_campaign_ran():
+    """``design``'s count: the candidates that ran the draws (a qualified selection or the diagnosis of none), the
+    chosen one at least."""
+    from types import SimpleNamespace
+
+    from corridornav.verification.design_job import _screened
+    from corridornav.verification.selection import CandidateVerdict, Selection
+
+    def v(name, runs):
+        return CandidateVerdict(name=name, settling=1.0, runs=runs, collisions=0, bound=0.0, success_rate=1.0,
+                                qualifies=runs > 0)
+
+    chosen = SimpleNamespace(name="c")
+    sel = Selection(gains=None, chosen=v("c", 300), paper=v("paper", 300),
+                    verdicts=(v("a", 20), v("b", 260), v("c", 300), v("d", 0)), seed=0, target=0.01)
+    assert _screened(sel, chosen) == 3
+    diag = {"qualified": False, "diagnosis": {"candidates": [v("a", 20).to_dict(), v("b", 0).to_dict()]}}
+    assert _screened(diag, SimpleNamespace(name="b")) == 2
+    assert _screened(None, chosen) == 1
