@@ -1,5 +1,6 @@
 
 import math
+
 import numpy as np
 import pytest
 from corridornav.analysis.bounds import avoidance_sup
