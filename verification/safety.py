@@ -166,7 +166,8 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         evidence["screened_candidates"] = screened
         evidence["family_confidence_bonferroni"] = family
         assumptions.append(
-            f"these gains were chosen among {screened} gain sets run on the same draws (the first that qualified): the "
+            f"these gains were chosen among {screened} gain sets run on the same draws (design keeps the fastest that "
+            f"qualifies): the "
             f"{100 * confidence:g} % is that of a gain set fixed in advance; that the chosen set's bound holds has "
             f"family-wise confidence >= {100 * family:g} % (Bonferroni). Confirm on fresh draws: corridornav campaign "
             f"--gains gains.toml --runs {n} --seed <another seed>")
