@@ -34,6 +34,7 @@ __all__ = [
     "footprint_clearances",
     "footprint_surface_distances",
     "map_vertices",
+    "map_vertices_reference",
     "place_footprint",
     "point_clearance_nb",
     "point_in_polygon",
@@ -344,7 +345,91 @@ def footprint_surface_distances(pose: np.ndarray, foot: np.ndarray, segs: np.nda
 
 
 def map_vertices(segs: np.ndarray, tol: float = 1e-6, max_dirs: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The vertices of a map of segments and the surface directions leaving each.
+    """The vertices of a map of segments and the surface directions leaving each (compiled).
+
+    :func:`map_vertices_reference`'s tables, computed by one compiled pass (:func:`_map_vertices_nb`, the same
+    arithmetic step by step; ``tests/sim/test_geometry.py`` checks the two equal on the campaign's obstacle layouts).
+    A campaign with a layout per run needs one table per layout (1.6 ms each in Python for ``paper-corridor``).
+    """
+    segs = np.ascontiguousarray(np.asarray(segs, dtype=float).reshape(-1, 4))
+    if not (isinstance(max_dirs, int) and max_dirs >= 1):
+        raise ValueError(f"map_vertices.max_dirs: expected a whole number >= 1, got {max_dirs!r}")
+    verts, angles, count = _map_vertices_nb(segs, float(tol), int(max_dirs))
+    return verts, angles, count
+
+
+@njit(cache=True)
+def _map_vertices_nb(segs, tol, max_dirs):  # pragma: no cover - compiled
+    """:func:`map_vertices_reference` compiled: the same vertex order, directions and drops."""
+    m = segs.shape[0]
+    two_pi = 2.0 * math.pi
+    vx = np.empty(2 * m)
+    vy = np.empty(2 * m)
+    cap = 4 * m + 2
+    dirs = np.empty((2 * m, cap))
+    nd = np.zeros(2 * m, dtype=np.int64)
+    nv = 0
+    for k in range(m):
+        x1, y1, x2, y2 = segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]
+        a = math.atan2(y2 - y1, x2 - x1) % two_pi
+        for e in range(2):
+            px, py = (x1, y1) if e == 0 else (x2, y2)
+            ang = a if e == 0 else (a + math.pi) % two_pi
+            j = -1
+            for q in range(nv):
+                if abs(px - vx[q]) <= tol and abs(py - vy[q]) <= tol:
+                    j = q
+                    break
+            if j < 0:
+                vx[nv], vy[nv] = px, py
+                j = nv
+                nv += 1
+            dirs[j, nd[j]] = ang
+            nd[j] += 1
+    # a vertex on a segment's interior takes both of its directions (point_segment_distance's arithmetic)
+    for j in range(nv):
+        px, py = vx[j], vy[j]
+        for k in range(m):
+            x1, y1, x2, y2 = segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]
+            dx, dy = x2 - x1, y2 - y1
+            L2 = dx * dx + dy * dy
+            u = ((px - x1) * dx + (py - y1) * dy) / L2 if L2 > 0 else 0.0
+            u = min(max(u, 0.0), 1.0)
+            qx, qy = px - x1 - u * dx, py - y1 - u * dy
+            if math.hypot(qx, qy) <= tol and math.hypot(px - x1, py - y1) > tol and math.hypot(px - x2, py - y2) > tol:
+                a = math.atan2(dy, dx) % two_pi
+                dirs[j, nd[j]] = a
+                dirs[j, nd[j] + 1] = (a + math.pi) % two_pi
+                nd[j] += 2
+    keep = np.zeros(nv, dtype=np.bool_)
+    uniq = np.full((nv, max_dirs), np.nan)
+    ucount = np.zeros(nv, dtype=np.int64)
+    for j in range(nv):
+        u_all = np.unique(np.round(np.sort(dirs[j, :nd[j]]), 12))
+        c = min(len(u_all), max_dirs)
+        if c == 2 and abs(abs(u_all[1] - u_all[0]) - math.pi) <= 1e-9:
+            continue  # a flat joint of a wall split in pieces: no echo of its own, dropped
+        keep[j] = True
+        uniq[j, :c] = u_all[:c]
+        ucount[j] = c
+    V = int(keep.sum())
+    verts = np.empty((V, 2))
+    angles = np.full((V, max_dirs), np.nan)
+    count = np.zeros(V, dtype=np.int64)
+    i = 0
+    for j in range(nv):
+        if keep[j]:
+            verts[i, 0], verts[i, 1] = vx[j], vy[j]
+            angles[i, :] = uniq[j, :]
+            count[i] = ucount[j]
+            i += 1
+    return verts, angles, count
+
+
+def map_vertices_reference(segs: np.ndarray, tol: float = 1e-6,
+                           max_dirs: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vertices of a map of segments and the surface directions leaving each (numpy; the compiled
+    :func:`map_vertices`' oracle).
 
     A vertex is a segment endpoint (endpoints within ``tol`` are one vertex). Its directions are those
     of the segments that end there, pointing away from it, plus both directions of a segment on whose

@@ -599,14 +599,24 @@ class _Loop:
         self.cmin = np.zeros(n)
         self.hit = np.zeros(n, dtype=bool)
         self.any_fault = any(inp.faults)
+        # every fault of every robot as flat arrays: its robot, window and transducer mask (one vectorised test a firing)
+        flat = [(i, f) for i, fl in enumerate(inp.faults) for f in fl]
+        self._f_robot = np.array([i for i, _ in flat], dtype=np.int64)
+        self._f_start = np.array([f.start for _, f in flat], dtype=float)
+        self._f_stop = np.array([f.stop for _, f in flat], dtype=float)
+        self._f_mask = np.zeros((len(flat), robot.sonar.n), dtype=bool)
+        for j, (_, f) in enumerate(flat):
+            self._f_mask[j, list(f.transducers)] = True
 
     def _faulted(self, readings: np.ndarray, trans: np.ndarray, t_fire: float) -> np.ndarray:
+        """``readings`` (N, F) of the transducers ``trans`` fired at ``t_fire``: ``range_max`` where a fault is on."""
         if not self.any_fault:
             return readings
-        for i, fl in enumerate(self.inp.faults):
-            for f in fl:
-                if f.start <= t_fire < f.stop:
-                    readings[i, np.isin(trans, f.transducers)] = self.inp.robot.sonar.range_max
+        on = np.flatnonzero((self._f_start <= t_fire) & (t_fire < self._f_stop))
+        if on.size:
+            hit = np.zeros(readings.shape, dtype=bool)
+            np.logical_or.at(hit, self._f_robot[on], self._f_mask[on][:, trans])
+            readings[hit] = self.inp.robot.sonar.range_max
         return readings
 
     def start(self) -> None:

@@ -98,3 +98,55 @@ def test_map_vertices_merges_endpoints_within_tol_and_keeps_the_first():
     assert c[corner[0]] == 3  # west, north and east leave it
     far = np.array([[0.0, 0.0, 1.0, 0.0], [1.0 + 3e-6, 0.0, 1.0, 1.0]])
     assert len(map_vertices(far)[0]) == 4  # 3e-6 apart: two vertices
+
+
+def _soups(rng, n):
+    """Random segment maps with shared endpoints, endpoints within 1e-6 of each other, T joints and split walls."""
+    out = []
+    for _ in range(n):
+        pts = rng.uniform(-3, 3, size=(rng.integers(3, 9), 2)).round(rng.integers(1, 4))
+        segs = []
+        for _ in range(rng.integers(3, 14)):
+            i, j = rng.choice(len(pts), 2, replace=False)
+            a, b = pts[i].copy(), pts[j].copy()
+            kind = rng.integers(4)
+            if kind == 1:  # an endpoint nudged within (or just beyond) the merge tolerance
+                a = a + rng.choice([0.4e-6, -0.9e-6, 3e-6], size=2)
+            elif kind == 2 and segs:  # a T: ending on another segment's interior
+                x1, y1, x2, y2 = segs[rng.integers(len(segs))]
+                s = rng.choice([0.25, 0.5])
+                a = np.array([x1 + s * (x2 - x1), y1 + s * (y2 - y1)])
+            elif kind == 3:  # a wall split in two collinear pieces
+                mid = (a + b) / 2
+                segs.append((*a, *mid))
+                a = mid
+            segs.append((*a, *b))
+        out.append(np.array(segs, dtype=float))
+    return out
+
+
+def test_compiled_map_vertices_equal_the_reference():
+    """The compiled tables equal the numpy reference bit for bit: the built-in scenarios, a campaign's obstacle
+    layouts, random segment soups (shared, nudged and T endpoints, split walls), and fewer directions kept."""
+    from pathlib import Path
+
+    from corridornav.design import load_robot, load_task
+    from corridornav.sim import world
+    from corridornav.sim.geometry import map_vertices, map_vertices_reference
+    from corridornav.verification.campaign import campaign_chunks, campaign_spec_for
+
+    from corridornav import load_gains
+
+    robot = load_robot("pioneer-2dx")
+    spec = campaign_spec_for(load_task("paper-corridor"), robot, runs=60, seed=3)
+    maps = [sc.segments for ch in campaign_chunks([load_gains("paper")], robot, spec) for sc in ch.layouts]
+    maps += [world.load_scenario(p.stem).segments
+             for p in sorted((Path(world.__file__).parent / "data" / "scenarios").glob("*.toml"))]
+    maps += _soups(np.random.default_rng(7), 300)
+    maps.append(np.zeros((0, 4)))
+    for segs in maps:
+        for max_dirs in (8, 2):
+            ref = map_vertices_reference(segs, max_dirs=max_dirs)
+            got = map_vertices(segs, max_dirs=max_dirs)
+            for r, g in zip(ref, got, strict=True):
+                assert r.dtype == g.dtype and r.shape == g.shape and np.array_equal(r, g, equal_nan=True)
