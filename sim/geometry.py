@@ -22,6 +22,7 @@ circle, where it is the signed distance of the circle's boundary).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
@@ -39,6 +40,7 @@ __all__ = [
     "point_clearance_nb",
     "point_in_polygon",
     "point_segment_distance",
+    "points_surface_distance",
     "seg_point_dist_nb",
     "segment_distances",
     "stack_layouts",
@@ -342,6 +344,55 @@ def footprint_surface_distances(pose: np.ndarray, foot: np.ndarray, segs: np.nda
     return _footprint_surface_distances_nb(np.asarray(pose, dtype=float).reshape(3), np.ascontiguousarray(foot, dtype=float),
                                            np.ascontiguousarray(segs, dtype=float).reshape(-1, 4),
                                            np.ascontiguousarray(circs, dtype=float).reshape(-1, 3))
+
+
+def points_surface_distance(pts: np.ndarray, segs: np.ndarray, circs: np.ndarray,
+                            polygons: Sequence[np.ndarray] = ()) -> np.ndarray:
+    """Distance from each point (P, 2) to the nearest segment (M, 4) or circle (K, 3) surface, 0 inside a polygon,
+    shape (P,), m; ``inf`` with no surface. One compiled pass (the same arithmetic as the numpy broadcast of
+    ``verification/campaign.py``'s ``_surface_distance``, which ``tests/sim/test_geometry.py`` checks it against).
+
+    The even-odd rule of :func:`point_in_polygon`, edge by edge (a horizontal edge never straddles the point's y).
+    """
+    P = np.ascontiguousarray(np.asarray(pts, dtype=float).reshape(-1, 2))
+    S = np.ascontiguousarray(np.asarray(segs, dtype=float).reshape(-1, 4))
+    C = np.ascontiguousarray(np.asarray(circs, dtype=float).reshape(-1, 3))
+    polys = [np.asarray(q, dtype=float).reshape(-1, 2) for q in polygons]
+    verts = np.ascontiguousarray(np.vstack(polys)) if polys else np.zeros((0, 2))
+    off = np.concatenate([[0], np.cumsum([len(q) for q in polys])]).astype(np.int64)
+    return _points_surface_distance_nb(P, S, C, verts, off)
+
+
+@njit(cache=True)
+def _points_surface_distance_nb(pts, segs, circs, verts, off):  # pragma: no cover - compiled
+    n = pts.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        px, py = pts[i, 0], pts[i, 1]
+        best = np.inf
+        for k in range(segs.shape[0]):
+            ax, ay = segs[k, 0], segs[k, 1]
+            dx, dy = segs[k, 2] - ax, segs[k, 3] - ay
+            L2 = max(dx * dx + dy * dy, 1e-18)
+            s = min(max(((px - ax) * dx + (py - ay) * dy) / L2, 0.0), 1.0)
+            qx, qy = ax + s * dx, ay + s * dy
+            best = min(best, math.hypot(qx - px, qy - py))
+        for k in range(circs.shape[0]):
+            best = min(best, math.hypot(px - circs[k, 0], py - circs[k, 1]) - circs[k, 2])
+        inside = False
+        for q in range(off.shape[0] - 1):
+            a, b = off[q], off[q + 1]
+            ins = False
+            for e in range(a, b):
+                x1, y1 = verts[e, 0], verts[e, 1]
+                x2, y2 = (verts[e + 1, 0], verts[e + 1, 1]) if e + 1 < b else (verts[a, 0], verts[a, 1])
+                if y1 == y2:
+                    continue
+                if ((y1 > py) != (y2 > py)) and px < x1 + (py - y1) * (x2 - x1) / (y2 - y1):
+                    ins = not ins
+            inside = inside or ins
+        out[i] = 0.0 if inside else best
+    return out
 
 
 def map_vertices(segs: np.ndarray, tol: float = 1e-6, max_dirs: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -71,6 +71,7 @@ from corridornav.sim import (
     simulate_batch,
     simulate_ideal,
 )
+from corridornav.sim.geometry import points_surface_distance
 from corridornav.sim.runner import deployed_controller
 
 from .executor import executor_for
@@ -363,7 +364,13 @@ def _corner_point(sc: Scenario) -> np.ndarray | None:
 
 
 def _surface_distance(sc: Scenario | _Surfaces, pts: np.ndarray) -> np.ndarray:
-    """Distance from each point (shape (P, 2)) to the nearest wall or obstacle surface, shape (P,)."""
+    """Distance from each point (shape (P, 2)) to the nearest wall or obstacle surface, shape (P,): one compiled pass
+    (:func:`corridornav.sim.geometry.points_surface_distance`, equal to :func:`_surface_distance_reference`)."""
+    return points_surface_distance(pts, sc.segments, sc.circles, sc.polygons)
+
+
+def _surface_distance_reference(sc: Scenario | _Surfaces, pts: np.ndarray) -> np.ndarray:
+    """:func:`_surface_distance` by numpy broadcasting (its oracle)."""
     segs = sc.segments
     a, b = segs[None, :, :2], segs[None, :, 2:]
     d = b - a
@@ -397,7 +404,14 @@ def _in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return inside
 
 
-def _widest_gap(sc: Scenario, centre: np.ndarray, normal: np.ndarray, half_span: float, step: float = 0.01) -> float:
+def _normal(ref: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The unit normal (left of the direction) of the reference polyline at the point nearest to ``p``."""
+    d = _project(ref, p)[1]
+    return np.array([-d[1], d[0]])
+
+
+def _widest_gap(sc: Scenario | _Surfaces, centre: np.ndarray, normal: np.ndarray, half_span: float,
+                step: float = 0.01) -> float:
     """Longest free run (m) of a robot-centre-free line across the map through ``centre``."""
     s = np.arange(-half_span, half_span + step, step)
     pts = centre[None, :] + s[:, None] * normal[None, :]
@@ -408,7 +422,7 @@ def _widest_gap(sc: Scenario, centre: np.ndarray, normal: np.ndarray, half_span:
     return best * step
 
 
-def _near(sc: Scenario, pts: np.ndarray, reach: float) -> _Surfaces:
+def _near(sc: Scenario | _Surfaces, pts: np.ndarray, reach: float) -> _Surfaces:
     """``sc``'s segments and circles whose bounding boxes come within ``reach`` of the points' box (the
     others are farther than ``reach`` from every point, so whether a point is within ``reach`` of a surface is
     unchanged); polygons are kept whole (their inside test)."""
@@ -459,10 +473,12 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
     lo, hi = bounds.scale
     need = 2 * half_width + bounds.min_gap_margin
     span = (sc.width or 2 * (sc.d_wall + 1.0)) * 1.5
+    # what does not change from one draw to the next: the reference's direction at each obstacle, the start's clearance
+    dirs = [_project(ref, c)[1] for c in _obstacle_centres(sc)]
+    keepout = min(bounds.start_keepout, _surface_distance(sc, sc.start[None, :2])[0])
     for _ in range(attempts):
         shifts, factors = [], []
-        for c in _obstacle_centres(sc):
-            _, d = _project(ref, c)
+        for d in dirs:
             nrm = np.array([-d[1], d[0]])
             shifts.append(d * rng.uniform(-bounds.along, bounds.along) + nrm * rng.uniform(-bounds.across, bounds.across))
             factors.append(rng.uniform(lo, hi))
@@ -476,10 +492,11 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
             cen = np.mean(p, axis=0)
             polys.append(cen + shifts[i] + (p - cen) * factors[i])
         cand = replace(sc, name=f"{sc.name}~{label}", circles=circles, polygons=tuple(polys))
-        start_ok = _surface_distance(cand, sc.start[None, :2])[0] >= min(bounds.start_keepout,
-                                                                        _surface_distance(sc, sc.start[None, :2])[0])
-        gaps_ok = all(_widest_gap(cand, c, np.array([-_project(ref, c)[1][1], _project(ref, c)[1][0]]), span) >= need
-                      for c in _obstacle_centres(cand))
+        surf = _Surfaces(segments=cand.segments, circles=cand.circles, polygons=cand.polygons)  # the segments once
+        start_ok = _surface_distance(surf, sc.start[None, :2])[0] >= keepout
+        if not start_ok:
+            continue  # (the gap test draws nothing: skipping it leaves the next draw as it was)
+        gaps_ok = all(_widest_gap(surf, c, _normal(ref, c), span) >= need for c in _obstacle_centres(cand))
         if start_ok and gaps_ok:
             return cand
     return sc

@@ -150,3 +150,27 @@ def test_compiled_map_vertices_equal_the_reference():
             got = map_vertices(segs, max_dirs=max_dirs)
             for r, g in zip(ref, got, strict=True):
                 assert r.dtype == g.dtype and r.shape == g.shape and np.array_equal(r, g, equal_nan=True)
+
+
+def test_compiled_surface_distance_equals_the_numpy_broadcast():
+    """``points_surface_distance`` (the campaign's layout checks) equals the numpy broadcast bit for bit: points
+    over every built-in scenario's box, inside obstacles and on their edges included; a map with no surface gives inf."""
+    from pathlib import Path
+
+    from corridornav.sim import world
+    from corridornav.sim.geometry import points_surface_distance
+    from corridornav.verification.campaign import _surface_distance, _surface_distance_reference, _Surfaces
+
+    rng = np.random.default_rng(11)
+    for p in sorted((Path(world.__file__).parent / "data" / "scenarios").glob("*.toml")):
+        sc = world.load_scenario(p.stem)
+        x0, y0, x1, y1 = sc.bounds
+        pts = np.column_stack([rng.uniform(x0, x1, 2000), rng.uniform(y0, y1, 2000)])
+        if len(sc.circles):
+            pts = np.vstack([pts, sc.circles[:, :2], sc.circles[:, :2] + [[0.0, 1.0]] * sc.circles[:, 2:3]])
+        for poly in sc.polygons:
+            pts = np.vstack([pts, poly, np.mean(poly, axis=0, keepdims=True)])
+        got, ref = _surface_distance(sc, pts), _surface_distance_reference(sc, pts)
+        assert got.dtype == ref.dtype and np.array_equal(got, ref), p.stem
+    empty = _Surfaces(segments=np.zeros((0, 4)), circles=np.zeros((0, 3)), polygons=())
+    assert np.all(np.isinf(points_surface_distance(np.zeros((3, 2)), empty.segments, empty.circles)))
