@@ -404,9 +404,18 @@ def _in_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return inside
 
 
+def _direction(ref: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """:func:`_project`'s direction: of a one-segment reference without the projection (the same arithmetic)."""
+    if len(ref) != 2:
+        return _project(ref, p)[1]
+    d = ref[1:] - ref[:-1]
+    L2 = np.maximum(np.sum(d * d, axis=1), 1e-18)
+    return d[0] / math.sqrt(L2[0])
+
+
 def _normal(ref: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The unit normal (left of the direction) of the reference polyline at the point nearest to ``p``."""
-    d = _project(ref, p)[1]
+    d = _direction(ref, p)
     return np.array([-d[1], d[0]])
 
 
@@ -474,7 +483,7 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
     need = 2 * half_width + bounds.min_gap_margin
     span = (sc.width or 2 * (sc.d_wall + 1.0)) * 1.5
     # what does not change from one draw to the next: the reference's direction at each obstacle, the start's clearance
-    dirs = [_project(ref, c)[1] for c in _obstacle_centres(sc)]
+    dirs = [_direction(ref, c) for c in _obstacle_centres(sc)]
     keepout = min(bounds.start_keepout, _surface_distance(sc, sc.start[None, :2])[0])
     for _ in range(attempts):
         shifts, factors = [], []
