@@ -207,7 +207,8 @@ def verdict_of(report: Report, settling: tuple[float, float] | None = None) -> V
     Returns
     -------
     Verdict
-        ``pass`` when every claim holds (deployed safety included); ``fail`` when an analytic claim fails
+        ``pass`` when every required claim holds (deployed safety included; the headline names the claims not
+        required, sufficient conditions a stronger proof supersedes); ``fail`` when an analytic claim fails
         or the campaign saw failures that push its bound above the target; ``undecided`` when the
         analytic claims hold but the campaign was not run or was too small to show the target.
     """
@@ -242,7 +243,9 @@ def verdict_of(report: Report, settling: tuple[float, float] | None = None) -> V
     elif not failing:
         verdict = "pass"
         steps.append("Deploy gains.toml; re-run this job after any change of robot, task or controller stack.")
-    headline = {"pass": "PASS: every claim holds, deployed safety included",
+    headline = {"pass": ("PASS: every required claim holds, deployed safety included (not required: "
+                         + ", ".join(c.id for c in superseded) + ", superseded)") if superseded
+                else "PASS: every claim holds, deployed safety included",
                 "fail": "FAIL: do not deploy these gains",
                 "undecided": "UNDECIDED: the analytic claims hold, deployed safety is not shown"}[verdict]
     return Verdict(verdict=verdict, headline=headline, numbers=tuple(numbers), next_steps=tuple(steps))

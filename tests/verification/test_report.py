@@ -174,6 +174,22 @@ def test_verdict_fail_and_undecided(paper_doc):
     assert 'class="verdict fail"' in html
 
 
+def test_a_pass_headline_names_the_claims_not_required(paper_doc):
+    """A pass with a superseded sufficient condition failing says "every required claim" and names it; with every
+    claim holding it says "every claim holds"."""
+    rep, _ = paper_doc
+    ok = _all_analytic_hold(rep)
+    safe = _safety(True, 300, 0, 0.00994)
+    assert verdict_of(with_claim(ok, safe)).headline == "PASS: every claim holds, deployed safety included"
+    optional = next(c for c in ok.claims if not c.required)
+    sup = ok.__class__(robot=ok.robot, gains=ok.gains, limits=ok.limits, meta=ok.meta,
+                       claims=tuple(c.__class__(**{**c.__dict__, "holds": c.id != optional.id}) for c in ok.claims))
+    v = verdict_of(with_claim(sup, safe))
+    assert v.verdict == "pass"
+    assert v.headline.startswith("PASS: every required claim holds, deployed safety included (not required: ")
+    assert optional.id in v.headline
+
+
 def test_provenance_is_a_table_not_json():
     t = provenance_table({"tuner": {"stage": "casadi", "objective": "settling"}, "slices": [1, 2, 3], "n": 3})
     assert ("tuner.stage", "casadi") in t.rows and ("slices", "1, 2, 3") in t.rows
