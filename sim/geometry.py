@@ -352,7 +352,7 @@ def points_surface_distance(pts: np.ndarray, segs: np.ndarray, circs: np.ndarray
     shape (P,), m; ``inf`` with no surface. One compiled pass (the same arithmetic as the numpy broadcast of
     ``verification/campaign.py``'s ``_surface_distance``, which ``tests/sim/test_geometry.py`` checks it against).
 
-    The even-odd rule of :func:`point_in_polygon`, edge by edge (a horizontal edge never straddles the point's y).
+    Inside a polygon: the even-odd rule of :func:`point_in_polygon` (its compiled test, ``_inside_nb``).
     """
     P = np.ascontiguousarray(np.asarray(pts, dtype=float).reshape(-1, 2))
     S = np.ascontiguousarray(np.asarray(segs, dtype=float).reshape(-1, 4))
@@ -381,16 +381,7 @@ def _points_surface_distance_nb(pts, segs, circs, verts, off):  # pragma: no cov
             best = min(best, math.hypot(px - circs[k, 0], py - circs[k, 1]) - circs[k, 2])
         inside = False
         for q in range(off.shape[0] - 1):
-            a, b = off[q], off[q + 1]
-            ins = False
-            for e in range(a, b):
-                x1, y1 = verts[e, 0], verts[e, 1]
-                x2, y2 = (verts[e + 1, 0], verts[e + 1, 1]) if e + 1 < b else (verts[a, 0], verts[a, 1])
-                if y1 == y2:
-                    continue
-                if ((y1 > py) != (y2 > py)) and px < x1 + (py - y1) * (x2 - x1) / (y2 - y1):
-                    ins = not ins
-            inside = inside or ins
+            inside = inside or _inside_nb(px, py, verts[off[q]:off[q + 1]])
         out[i] = 0.0 if inside else best
     return out
 

@@ -502,11 +502,10 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
             polys.append(cen + shifts[i] + (p - cen) * factors[i])
         cand = replace(sc, name=f"{sc.name}~{label}", circles=circles, polygons=tuple(polys))
         surf = _Surfaces(segments=cand.segments, circles=cand.circles, polygons=cand.polygons)  # the segments once
-        start_ok = _surface_distance(surf, sc.start[None, :2])[0] >= keepout
-        if not start_ok:
+        if _surface_distance(surf, sc.start[None, :2])[0] < keepout:
             continue  # (the gap test draws nothing: skipping it leaves the next draw as it was)
         gaps_ok = all(_widest_gap(surf, c, _normal(ref, c), span) >= need for c in _obstacle_centres(cand))
-        if start_ok and gaps_ok:
+        if gaps_ok:
             return cand
     return sc
 

@@ -270,10 +270,9 @@ def _screened(selection: Selection | dict[str, Any] | None, chosen: Any) -> int:
     ran, the chosen one at least (the paper's gains only set the success to match and are not counted)."""
     if isinstance(selection, Selection):
         ran = [v.name for v in selection.verdicts if v.runs > 0]
-    elif isinstance(selection, dict):
+    elif isinstance(selection, dict):  # none qualified: the verdicts are in select_design's diagnosis
         diag = selection.get("diagnosis")
-        cands = selection.get("candidates") or (diag.get("candidates", ()) if isinstance(diag, dict) else ())
-        ran = [v.get("name") for v in cands if v.get("runs", 0) > 0]
+        ran = [v.get("name") for v in (diag.get("candidates", ()) if isinstance(diag, dict) else ()) if v.get("runs", 0) > 0]
     else:
         return 1
     return max(1, len(set(ran) | {chosen.name}))

@@ -130,6 +130,8 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         Holds when the bound is ``<= target``; margin ``target - bound``; evidence N, c, the bound,
         the maps, the seeds and the failed runs (map, layout, seed, time, position, phase).
     """
+    if not (isinstance(screened, int) and not isinstance(screened, bool) and screened >= 1):
+        raise ValueError(f"deployed_safety_claim.screened: expected a whole number >= 1, got {screened!r}")
     n, c = campaign.n_runs, campaign.n_failures
     bound = clopper_pearson_upper(c, n, confidence)
     need = runs_needed(target, confidence)
@@ -159,18 +161,15 @@ def deployed_safety_claim(campaign: Any, target: float, confidence: float = 0.95
         "layouts": layouts, "variants_per_map": spec.variants,
     }
     assumptions = [_independence(spec), "the simulator's sonar, odometry and plant models"]
-    if not (isinstance(screened, int) and not isinstance(screened, bool) and screened >= 1):
-        raise ValueError(f"deployed_safety_claim.screened: expected a whole number >= 1, got {screened!r}")
     if screened > 1:
         family = max(0.0, 1.0 - screened * (1.0 - confidence))
         evidence["screened_candidates"] = screened
         evidence["family_confidence_bonferroni"] = family
         assumptions.append(
             f"these gains were chosen among {screened} gain sets run on the same draws (design keeps the fastest that "
-            f"qualifies): the "
-            f"{100 * confidence:g} % is that of a gain set fixed in advance; that the chosen set's bound holds has "
-            f"family-wise confidence >= {100 * family:g} % (Bonferroni). Confirm on fresh draws: corridornav campaign "
-            f"--gains gains.toml --runs {n} --seed <another seed>")
+            f"qualifies): the {100 * confidence:g} % is that of a gain set fixed in advance; that the chosen set's "
+            f"bound holds has family-wise confidence >= {100 * family:g} % (Bonferroni). Confirm on fresh draws: "
+            f"corridornav campaign --gains gains.toml --runs {n} --seed <another seed>")
     if evidence["partial"]:
         detail = f"partial campaign (interrupted: {n} of {spec.runs} planned runs ran; N is what ran). " + detail
     return Claim(id=SAFETY_CLAIM_ID, statement=_STATEMENT, holds=holds, margin=target - bound, method="statistical",
