@@ -1162,10 +1162,28 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
                         break
         except KeyboardInterrupt:
             raise CampaignInterrupted(_merge(gl, robot, spec, chunks, done, options, controller)) from None
+        except SystemError as exc:  # Ctrl-C landing inside numba's runtime (e.g. _numba_unpickle) arrives wrapped
+            if not _is_interrupt(exc):
+                raise
+            raise CampaignInterrupted(_merge(gl, robot, spec, chunks, done, options, controller)) from None
         return _merge(gl, robot, spec, chunks, done, options, controller)
     finally:
         if owned:
             ex.close()
+
+
+def _is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was caused by a ``KeyboardInterrupt`` (its ``__cause__`` / ``__context__`` chain): a SIGINT
+    delivered while numba's runtime runs Python code for a compiled function surfaces as a ``SystemError`` ("returned a
+    result with an exception set") whose chain holds the ``KeyboardInterrupt``."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _merge(gl: list[GainSet], robot: RobotProfile, spec: CampaignSpec, chunks: list[CampaignChunk],

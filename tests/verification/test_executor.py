@@ -146,6 +146,36 @@ def test_an_interrupt_keeps_the_completed_chunks(whole):
     assert part[0].summary()["partial"] is True and part[0].summary()["runs_planned"] == SPEC.runs
 
 
+def _wrapped_interrupt():
+    """What a SIGINT inside numba's runtime (``_numba_unpickle``) raises: a SystemError chained to the interrupt."""
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("<function _numba_unpickle> returned a result with an exception set") from ki
+    except SystemError as exc:
+        return exc
+
+
+@pytest.mark.slow
+def test_an_interrupt_wrapped_by_numba_keeps_the_completed_chunks():
+    """Ctrl-C landing in numba's runtime arrives as a SystemError whose cause is the KeyboardInterrupt: the campaign
+    keeps what ran as for a plain interrupt; a SystemError of any other cause is not swallowed."""
+    calls = []
+
+    def progress(text, exc=None):
+        calls.append(text)
+        if len(calls) == 2:
+            raise exc if exc is not None else _wrapped_interrupt()
+
+    with pytest.raises(CampaignInterrupted, match="campaign interrupted after") as info:
+        run_campaigns([PAPER], ROBOT, SPEC, progress=progress, chunk=4)
+    assert info.value.results[0].partial and 0 < info.value.results[0].n_runs < SPEC.runs
+    calls.clear()
+    with pytest.raises(SystemError, match="something else"):
+        run_campaigns([PAPER], ROBOT, SPEC, progress=lambda t: progress(t, SystemError("something else")), chunk=4)
+
+
 def test_in_process_imports_no_dask():
     code = ("import sys; from corridornav import load_gains, load_robot; "
             "from corridornav.verification.campaign import CampaignSpec, run_campaigns; "
