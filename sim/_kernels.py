@@ -16,8 +16,11 @@ prints both): the broadcast ray cast allocates (rays x segments) temporaries and
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import threading
+from collections.abc import Iterator
 
 # Idle OpenMP workers must not spin on the core the numpy glue needs (2-core machines, shared CI):
 # measured 2x faster batches with a passive wait policy. A user's own setting wins.
@@ -26,12 +29,36 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 from numba import njit, prange
 
-from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb
+from .geometry import BOX_SLACK, box_gap_nb, footprint_clearance_nb, point_clearance_nb, seg_point_dist_nb
 
 _EPS = 1e-12
 
 #: Batches at least this large use the multi-threaded kernels (thread start-up costs more below).
 PARALLEL_MIN = 64
+
+_LOCAL = threading.local()
+
+
+@contextlib.contextmanager
+def serial_kernels() -> Iterator[None]:
+    """Within the block, this thread runs the single-threaded kernels whatever the batch size.
+
+    For callers that run several batches at once on threads of their own (the in-process campaign executor,
+    :class:`corridornav.verification.executor.ThreadExecutor`): every kernel is compiled ``nogil``, so the threads
+    overlap, and numba's own thread pool stays out of it. The kernels give the same numbers either way (each robot's
+    result is computed by the same per-robot code; ``tests/sim/test_runner.py``).
+    """
+    before = getattr(_LOCAL, "serial", False)
+    _LOCAL.serial = True
+    try:
+        yield
+    finally:
+        _LOCAL.serial = before
+
+
+def parallel_for(n: int) -> bool:
+    """Whether a batch of ``n`` robots runs the multi-threaded kernels in this thread."""
+    return n >= PARALLEL_MIN and not getattr(_LOCAL, "serial", False)
 
 
 #: Slack (m) of the cheap pre-tests over the exact tests they stand in front of (:data:`.geometry.BOX_SLACK`): a
@@ -43,7 +70,7 @@ _WEDGE_SLACK = 1e-6
 _CHUNKS = 64
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, nogil=True, fastmath=False, inline="always")
 def _ray_hit(ox, oy, dx, dy, tmax, edges, circs):
     """Nearest hit along one ray: (t, nx, ny, kind, index); t = inf when nothing within tmax.
 
@@ -114,7 +141,7 @@ def _ray_hit(ox, oy, dx, dy, tmax, edges, circs):
     return best, bnx, bny, kind, idx
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _edges(segs):
     """Segments ``x1, y1, x2, y2`` (M, 4) as the ray cast's edges ``x1, y1, x2 - x1, y2 - y1`` (M, 4)."""
     out = np.empty((segs.shape[0], 4))
@@ -126,7 +153,7 @@ def _edges(segs):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cast_rays(origins, dirs, tmax, segs, circs):
     """Nearest hit of each ray. Returns ``t`` (R,) (inf: no hit within tmax) and normals (R, 2)."""
     R = origins.shape[0]
@@ -141,7 +168,7 @@ def cast_rays(origins, dirs, tmax, segs, circs):
     return t, nrm
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cull_disc(i, poses, tr_pose, range_max):
     """Centre and radius of the disc outside which no surface can echo for robot ``i`` this period.
 
@@ -159,7 +186,7 @@ def _cull_disc(i, poses, tr_pose, range_max):
     return cx, cy, lim
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf):
     """Segments (as edges, :func:`_edges`) whose bounding box and circles that lie within ``lim`` of ``(cx, cy)``, in
     map order, into the buffers ``ebuf`` (M, 4) and ``cbuf`` (K, 3): what a ring can echo from in one period (a few
@@ -192,7 +219,7 @@ def _cull_surfaces(cx, cy, lim, segs_all, circs_all, ebuf, cbuf):
     return ms, mc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cull_vertices(cx, cy, lim, verts_all, vbuf):
     """Indices of the vertices within ``lim`` of ``(cx, cy)`` (in map order) into ``vbuf`` (V,); the count."""
     mv = 0
@@ -207,7 +234,7 @@ def _cull_vertices(cx, cy, lim, verts_all, vbuf):
     return mv
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _wedge_edges(ox, oy, axx, axy, cw, sw, edges, wbuf):
     """The edges a ray from ``(ox, oy)`` within the wedge ``axis +- a`` can hit, in order, into ``wbuf``; the count.
 
@@ -239,7 +266,7 @@ def _wedge_edges(ox, oy, axx, axy, cw, sw, edges, wbuf):
     return mw
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _outside_wedge(qx, qy, axx, axy, cw, sw):
     """Whether the point ``(qx, qy)`` (relative to the origin) lies outside the wedge ``axis +- a`` by > _SLACK."""
     if axx * qx + axy * qy < -_SLACK:
@@ -249,7 +276,7 @@ def _outside_wedge(qx, qy, axx, axy, cw, sw):
     return (axx * cw + axy * sw) * qy - (axy * cw - axx * sw) * qx < -_SLACK
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _half_angle(offsets, cone):
     """The wedge half-angle of a transducer casting rays at ``offsets`` within a cone of half-angle ``cone`` (rad),
     and whether it is narrow enough (< 80 deg) to cull by."""
@@ -260,7 +287,7 @@ def _half_angle(offsets, cone):
     return math.cos(a), math.sin(a), a < 1.4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_valid, multipath, out, ebuf, cbuf, wbuf):
     F = tr_pose.shape[0]
     nr = offsets.shape[0]
@@ -297,7 +324,7 @@ def _sonar_one(i, poses, tr_pose, offsets, segs_all, circs_all, range_max, cos_v
         out[i, f] = best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _vertex_kind(vx, vy, ox, oy, vang, vcnt, j):
     """What vertex ``j`` is to a viewer at ``(ox, oy)``: 1 concave corner, 2 convex edge, 0 flat joint.
 
@@ -325,7 +352,7 @@ def _vertex_kind(vx, vy, ox, oy, vang, vcnt, j):
     return 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _planes(ox, oy, ax, offsets, range_max, cos_ray, wsegs, circs):
     """Nearest plane echo of the cone's rays (each ray against its own incidence), or inf."""
     best = math.inf
@@ -338,7 +365,7 @@ def _planes(ox, oy, ax, offsets, range_max, cos_ray, wsegs, circs):
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cylinders(ox, oy, axx, axy, best, range_max, cos_cyl, segs, circs):
     """``best`` lowered to the nearest cylinder's specular point in sight whose direction is accepted."""
     for k in range(circs.shape[0]):
@@ -354,7 +381,7 @@ def _cylinders(ox, oy, axx, axy, best, range_max, cos_cyl, segs, circs):
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _vertices(ox, oy, axx, axy, cw, sw, narrow, best, prm, u, vidx, verts, vang, vcnt, wsegs, circs):
     """``best`` lowered to the nearest vertex echo in the cone: concave corners retro-reflect, convex edges diffract
     (weaker, nearer: seen when the ping's uniform ``u`` is below their detection probability). ``narrow``: the
@@ -386,7 +413,7 @@ def _vertices(ox, oy, axx, axy, cw, sw, narrow, best, prm, u, vidx, verts, vang,
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, vang_all, vcnt_all, prm, multipath,
                     u_edge, out, bufs):
     """One robot's transducers in the physical model (see :mod:`.sonar`); ``prm`` as in :func:`sonar_ranges_phys`,
@@ -422,7 +449,7 @@ def _sonar_phys_one(i, poses, tr_pose, offsets, segs_all, circs_all, verts_all, 
         out[i, f] = best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _bounce(ox, oy, axx, axy, range_max, wsegs, segs, circs, cos_valid):
     """Length of the axis ray's single specular bounce path back from a second surface, or inf (the axis ray against
     the edges of its wedge ``wsegs``, the mirrored ray against all ``segs`` within reach)."""
@@ -440,7 +467,7 @@ def _bounce(ox, oy, axx, axy, range_max, wsegs, segs, circs, cos_valid):
     return math.inf
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _phys_buffers(segs, circs, verts):
     """Scratch buffers of :func:`_sonar_phys_one` for a map or stacked layouts (edges, circles, wedge edges, vertex
     indices; sized by the largest layout), allocated once per batch (serial) or per chunk of robots (multi-threaded)."""
@@ -448,7 +475,7 @@ def _phys_buffers(segs, circs, verts):
     return np.empty((m, 4)), np.empty((circs.shape[-2], 3)), np.empty((m, 4)), np.empty(verts.shape[-2], dtype=np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
     bufs = _phys_buffers(segs, circs, verts)
@@ -457,7 +484,7 @@ def _sonar_phys_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, 
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
@@ -470,7 +497,7 @@ def _sonar_phys_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sonar_phys_stacked_serial(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
     bufs = _phys_buffers(segs, circs, verts)
@@ -481,7 +508,7 @@ def _sonar_phys_stacked_serial(poses, tr_pose, offsets, segs, circs, verts, vang
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _sonar_phys_stacked_parallel(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
@@ -528,13 +555,13 @@ def sonar_ranges_phys(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, p
     against that reference).
     """
     if lay is not None:
-        g = _sonar_phys_stacked_parallel if poses.shape[0] >= PARALLEL_MIN else _sonar_phys_stacked_serial
+        g = _sonar_phys_stacked_parallel if parallel_for(poses.shape[0]) else _sonar_phys_stacked_serial
         return g(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge, lay)
-    f = _sonar_phys_parallel if poses.shape[0] >= PARALLEL_MIN else _sonar_phys_serial
+    f = _sonar_phys_parallel if parallel_for(poses.shape[0]) else _sonar_phys_serial
     return f(poses, tr_pose, offsets, segs, circs, verts, vang, vcnt, prm, multipath, u_edge)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
     ebuf, cbuf, wbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3)), np.empty((segs.shape[0], 4))
@@ -543,7 +570,7 @@ def sonar_ranges_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_val
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
@@ -555,7 +582,7 @@ def sonar_ranges_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_v
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sonar_ranges_stacked_serial(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay):
     out = np.empty((poses.shape[0], tr_pose.shape[0]))
     ebuf, cbuf, wbuf = np.empty((segs.shape[1], 4)), np.empty((circs.shape[1], 3)), np.empty((segs.shape[1], 4))
@@ -566,7 +593,7 @@ def sonar_ranges_stacked_serial(poses, tr_pose, offsets, segs, circs, range_max,
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def sonar_ranges_stacked_parallel(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay):
     n = poses.shape[0]
     out = np.empty((n, tr_pose.shape[0]))
@@ -598,13 +625,13 @@ def sonar_ranges(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, mul
     out : (N, F) range; ``inf`` for no echo within range_max.
     """
     if lay is not None:
-        g = sonar_ranges_stacked_parallel if poses.shape[0] >= PARALLEL_MIN else sonar_ranges_stacked_serial
+        g = sonar_ranges_stacked_parallel if parallel_for(poses.shape[0]) else sonar_ranges_stacked_serial
         return g(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath, lay)
-    f = sonar_ranges_parallel if poses.shape[0] >= PARALLEL_MIN else sonar_ranges_serial
+    f = sonar_ranges_parallel if parallel_for(poses.shape[0]) else sonar_ranges_serial
     return f(poses, tr_pose, offsets, segs, circs, range_max, cos_valid, multipath)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _clearances_serial(points, segs, circs):
     out = np.empty(points.shape[0])
     for i in range(points.shape[0]):
@@ -612,7 +639,7 @@ def _clearances_serial(points, segs, circs):
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _clearances_parallel(points, segs, circs):
     out = np.empty(points.shape[0])
     for i in prange(points.shape[0]):
@@ -622,13 +649,41 @@ def _clearances_parallel(points, segs, circs):
 
 def clearances(points, segs, circs):
     """Distance of each point (P, 2) to the nearest surface."""
-    f = _clearances_parallel if points.shape[0] >= PARALLEL_MIN else _clearances_serial
+    f = _clearances_parallel if parallel_for(points.shape[0]) else _clearances_serial
     return f(points, segs, circs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
+def _near_surfaces(x, y, lim, segs, circs, sbuf, cbuf):
+    """The segments and circles within ``lim`` of ``(x, y)`` (exact distances; a bounding-box gap beyond ``lim`` by
+    more than :data:`_SLACK` skips the exact test), in map order, as views of ``sbuf`` (M, 4) and ``cbuf`` (K, 3)."""
+    ms = 0
+    for m in range(segs.shape[0]):
+        if box_gap_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3]) > lim + _SLACK:
+            continue
+        if seg_point_dist_nb(x, y, segs[m, 0], segs[m, 1], segs[m, 2], segs[m, 3]) <= lim:
+            for q in range(4):
+                sbuf[ms, q] = segs[m, q]
+            ms += 1
+    mc = 0
+    for k in range(circs.shape[0]):
+        if math.hypot(x - circs[k, 0], y - circs[k, 1]) - circs[k, 2] <= lim:
+            for q in range(3):
+                cbuf[mc, q] = circs[k, q]
+            mc += 1
+    return sbuf[:ms], cbuf[:mc]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _plant_buffers(foot, segs, circs):
+    """Scratch of :func:`_plant_one`: the placed footprint (V, 2) and the surfaces near a robot (sized by the largest
+    layout), allocated once per batch (serial) or per chunk of robots (multi-threaded)."""
+    return np.empty((foot.shape[0], 2)), np.empty((segs.shape[-2], 4)), np.empty((circs.shape[-2], 3))
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
-               work):
+               bufs):
     F = fire_sub.shape[0]
     h = params[0]
     acc = params[1]
@@ -665,9 +720,16 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
     g_r = gains_w[i, 1]
     w_bound = (abs(g_r - g_l) * su + (abs(g_l) + abs(g_r)) * sw * hb) / tb
     travel = (max(abs(g_l), abs(g_r)) * su + w_bound * rad) * h * n_sub
+    work, sbuf, cbuf = bufs
     d0 = footprint_clearance_nb(x, y, th, foot, rad, segs, circs, work)
     clear_min[i] = d0
-    check = d0 <= 1.25 * travel + guard
+    reach = 1.25 * travel + guard  # how far any point of the footprint may move in the period, m
+    check = d0 <= reach
+    if check:
+        # the sub-steps' nearest surfaces (and the surface nearest the origin, which footprint_clearance_nb takes
+        # first) lie within d0 + 2 reach + radius of this pose's origin: only those are searched, in map order, so
+        # every sub-step's clearance is the same number the whole map gives
+        segs, circs = _near_surfaces(x, y, d0 + 2.0 * reach + rad, segs, circs, sbuf, cbuf)
     for j in range(n_sub):
         for f in range(F):
             if fire_sub[f] == j:
@@ -727,44 +789,44 @@ def _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, ci
     enc[i, 1] = er
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _plant_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
-    work = np.empty((foot.shape[0], 2))
+    bufs = _plant_buffers(foot, segs, circs)
     for i in range(state.shape[0]):
         _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
-                   work)
+                   bufs)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _plant_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit):
     n = state.shape[0]
     nch = min(n, _CHUNKS)
     for c in prange(nch):
-        work = np.empty((foot.shape[0], 2))  # the footprint placed, one per chunk of robots
+        bufs = _plant_buffers(foot, segs, circs)
         for i in range(c * n // nch, (c + 1) * n // nch):
             _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
-                       clear_min, hit, work)
+                       clear_min, hit, bufs)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _plant_stacked_serial(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
                           clear_min, hit, lay):
-    work = np.empty((foot.shape[0], 2))
+    bufs = _plant_buffers(foot, segs, circs)
     for i in range(state.shape[0]):
         _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs[lay[i]], circs[lay[i]], foot, pose_fire,
-                   enc, clear_min, hit, work)
+                   enc, clear_min, hit, bufs)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _plant_stacked_parallel(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc,
                             clear_min, hit, lay):
     n = state.shape[0]
     nch = min(n, _CHUNKS)
     for c in prange(nch):
-        work = np.empty((foot.shape[0], 2))
+        bufs = _plant_buffers(foot, segs, circs)
         for i in range(c * n // nch, (c + 1) * n // nch):
             _plant_one(i, state, cmd, active, gains_w, params, n_sub, fire_sub, segs[lay[i]], circs[lay[i]], foot,
-                       pose_fire, enc, clear_min, hit, work)
+                       pose_fire, enc, clear_min, hit, bufs)
 
 
 def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit,
@@ -796,14 +858,14 @@ def plant_period(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, cir
     """
     n = state.shape[0] if n_active is None else n_active
     if lay is not None:
-        g = _plant_stacked_parallel if n >= PARALLEL_MIN else _plant_stacked_serial
+        g = _plant_stacked_parallel if parallel_for(n) else _plant_stacked_serial
         g(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit, lay)
         return
-    f = _plant_parallel if n >= PARALLEL_MIN else _plant_serial
+    f = _plant_parallel if parallel_for(n) else _plant_serial
     f(state, cmd, active, gains_w, params, n_sub, fire_sub, segs, circs, foot, pose_fire, enc, clear_min, hit)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sonar_readings(true, normal, uniform, noise_rel, range_min, range_max, dropout):
     """Readings (N, F) from echo ranges ``true`` (N, F; inf: no echo) with standard normals and uniforms of that shape.
 
@@ -826,7 +888,7 @@ def sonar_readings(true, normal, uniform, noise_rel, range_min, range_max, dropo
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ground_factors(radius_factor, wheel_noise, slip_prob, slip_max, normal, uniform, enabled):
     """True ground travel per nominal wheel travel (N, 2), left/right (:meth:`.odometry.Odometry.ground_factors`).
 
@@ -847,7 +909,7 @@ def ground_factors(radius_factor, wheel_noise, slip_prob, slip_max, normal, unif
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def encoder_counts(count, ticks, travel, tick, scale):
     """Advance the cumulative nominal travel ``count`` (N, 2, m) and encoder ``ticks`` (N, 2, int64) by ``travel``
     (N, 2, m) in place; returns the reported speeds ``(new ticks - old ticks) * scale`` (N, 2)."""
@@ -861,7 +923,7 @@ def encoder_counts(count, ticks, travel, tick, scale):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _piece_dist(px, py, a, d, length, j):
     """Distance of ``(px, py)`` to piece ``j`` of a polyline, its signed cross distance and along coordinate (m).
 
@@ -878,7 +940,7 @@ def _piece_dist(px, py, a, d, length, j):
     return math.hypot(along - clamped, cross), cross, along
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def track_reference(poses, a, d, length, heading, cum, idx, progress):
     """:meth:`.world.ReferenceTracker.update` in one pass: advance each robot's piece ``idx`` (N,) in place while the
     next piece is at least as near, write ``progress`` (N,) and return ``(x_tilde, phi)`` (N, 2).
@@ -911,7 +973,7 @@ def track_reference(poses, a, d, length, heading, cum, idx, progress):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def within(poses, x, y, radius, mask):
     """Which robots of ``mask`` (N,) have their position ``poses[:, :2]`` (N, >= 2) within ``radius`` of ``(x, y)``
     (m): ``hypot(px - x, py - y) <= radius``, as ``numpy.hypot`` computes it (N,) bool."""

@@ -50,7 +50,7 @@ __all__ = [
 # ---------------------------------------------------------------------- numba
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def seg_point_dist_nb(px, py, x1, y1, x2, y2):
     """Distance from point ``(px, py)`` to the segment ``(x1, y1)-(x2, y2)`` (m)."""
     ex = x2 - x1
@@ -77,7 +77,7 @@ PAD_BEYOND = 1e9
 BOX_SLACK = 1e-7
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def box_gap_nb(px, py, x1, y1, x2, y2):
     """A lower bound of the distance from ``(px, py)`` to the segment: the larger axis gap to its bounding box (m)."""
     gx = max(min(x1, x2) - px, px - max(x1, x2), 0.0)
@@ -85,7 +85,7 @@ def box_gap_nb(px, py, x1, y1, x2, y2):
     return max(gx, gy)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def point_clearance_nb(px, py, segs, circs):
     """Distance from a point to the nearest wall segment or circle surface (negative inside a circle)."""
     best = math.inf
@@ -96,12 +96,12 @@ def point_clearance_nb(px, py, segs, circs):
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _orient(ax, ay, bx, by, cx, cy):
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _inside_nb(px, py, poly):
     inside = False
     n = poly.shape[0]
@@ -117,7 +117,7 @@ def _inside_nb(px, py, poly):
     return inside
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _place_nb(x, y, th, foot, out):
     c = math.cos(th)
     s = math.sin(th)
@@ -126,7 +126,7 @@ def _place_nb(x, y, th, foot, out):
         out[v, 1] = y + s * foot[v, 0] + c * foot[v, 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _poly_seg_dist(P, x1, y1, x2, y2):
     """Distance from a placed polygon (boundary and interior) to a segment; 0 when they meet.
 
@@ -154,7 +154,7 @@ def _poly_seg_dist(P, x1, y1, x2, y2):
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _poly_circ_dist(P, cx, cy, r):
     """Signed distance from a placed polygon to a circle's boundary (negative: overlap)."""
     V = P.shape[0]
@@ -167,7 +167,7 @@ def _poly_circ_dist(P, cx, cy, r):
     return d - r
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
     """Clearance of the footprint ``foot`` (V, 2) placed at pose ``(x, y, th)``: distance to the nearest surface.
 
@@ -208,7 +208,7 @@ def footprint_clearance_nb(x, y, th, foot, radius, segs, circs, work):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _footprint_clearances_nb(poses, foot, radius, segs, circs):
     out = np.empty(poses.shape[0])
     work = np.empty((foot.shape[0], 2))
@@ -217,7 +217,7 @@ def _footprint_clearances_nb(poses, foot, radius, segs, circs):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _footprint_clearances_stacked_nb(poses, foot, radius, segs, circs, lay):
     """:func:`_footprint_clearances_nb` of stacked layouts (L, M, 4), (L, K, 3): pose ``i`` in layout ``lay[i]``."""
     out = np.empty(poses.shape[0])
@@ -228,7 +228,7 @@ def _footprint_clearances_stacked_nb(poses, foot, radius, segs, circs, lay):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _footprint_surface_distances_nb(pose, foot, segs, circs):
     work = np.empty((foot.shape[0], 2))
     _place_nb(pose[0], pose[1], pose[2], foot, work)
@@ -363,7 +363,7 @@ def points_surface_distance(pts: np.ndarray, segs: np.ndarray, circs: np.ndarray
     return _points_surface_distance_nb(P, S, C, verts, off)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _points_surface_distance_nb(pts, segs, circs, verts, off):  # pragma: no cover - compiled
     n = pts.shape[0]
     out = np.empty(n)
@@ -400,7 +400,7 @@ def map_vertices(segs: np.ndarray, tol: float = 1e-6, max_dirs: int = 8) -> tupl
     return verts, angles, count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _map_vertices_nb(segs, tol, max_dirs):  # pragma: no cover - compiled
     """:func:`map_vertices_reference` compiled: the same vertex order, directions and drops."""
     m = segs.shape[0]

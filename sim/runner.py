@@ -18,10 +18,12 @@ Per control period ``k`` (``t = k dt``):
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -252,6 +254,33 @@ def _as_list(value: Any, n: int, kind: type, where: str) -> list[Any]:
 #: Control periods of random numbers drawn from each robot's stream at once (a speed trade-off only:
 #: the numbers a robot receives do not depend on it being a multiple of anything).
 _RNG_CHUNK = 64
+
+
+class BatchCancelled(Exception):
+    """A batch stopped before its end because its thread's cancel event was set (:func:`worker_thread`)."""
+
+
+_THREAD = threading.local()
+
+
+@contextlib.contextmanager
+def worker_thread(cancel: threading.Event) -> Iterator[None]:
+    """Run batches in this thread beside others: single-threaded kernels, and ``cancel`` stops them.
+
+    For an executor that runs several batches at once on threads of one process
+    (:class:`corridornav.verification.executor.InProcessExecutor`): the kernels are compiled ``nogil``, so one thread's
+    kernels run while another's numpy glue holds the interpreter, and numba's own thread pool stays out of it
+    (:func:`corridornav.sim._kernels.serial_kernels`). A batch checks ``cancel`` once a period and raises
+    :class:`BatchCancelled` once it is set. Neither changes a result: each robot's run is computed by the same
+    per-robot code, whatever the thread (``tests/verification/test_executor.py``).
+    """
+    before = getattr(_THREAD, "cancel", None)
+    _THREAD.cancel = cancel
+    try:
+        with _kernels.serial_kernels():
+            yield
+    finally:
+        _THREAD.cancel = before
 #: Control periods scanned to find the most transducers the firing schedule fires in one period
 #: (the ARCOS schedules of the built-in robots repeat within a few periods).
 _SCHEDULE_SCAN = 64
@@ -760,8 +789,11 @@ class _Loop:
     def run(self) -> int:
         """Advance until every robot has stopped (at the latest row ``K``); returns the number of rows used."""
         self.start()
+        cancel = getattr(_THREAD, "cancel", None)
         k = 0
         while True:
+            if cancel is not None and cancel.is_set():
+                raise BatchCancelled(f"batch of {self.n} robots cancelled at t = {k * self.dt:g} s")
             tk = k * self.dt
             xs = self.tracker.update(self.plant[:, :3])
             u, w, sat, se = self._command(tk, xs)

@@ -6,7 +6,8 @@ results (:func:`corridornav.verification.campaign.run_campaigns`) orders them by
 indices, so the merged result does not depend on the executor, on the completion order or on how the work
 was cut (each run's outcome depends on its own seed only, see :func:`corridornav.sim.simulate_batch`).
 
-* :class:`InProcessExecutor`: runs the items one after the other in this process; imports nothing.
+* :class:`InProcessExecutor`: runs the items in this process, on a few threads of it at once (the simulator's kernels
+  release the interpreter) or one after the other; nothing beyond the standard library.
 * :class:`ProcessExecutor`: worker processes of this machine (``concurrent.futures``, e.g. both cores of a
   2-core machine); nothing beyond the standard library.
 * :class:`DaskExecutor`: submits every item to a Dask cluster (``dask.distributed``, the optional extra
@@ -35,7 +36,8 @@ from typing import Any, Protocol
 
 from corridornav.analysis._io import ConfigError
 
-__all__ = ["DaskExecutor", "Executor", "InProcessExecutor", "MissingExtraError", "ProcessExecutor", "executor_for"]
+__all__ = ["DaskExecutor", "Executor", "InProcessExecutor", "MissingExtraError", "ProcessExecutor", "default_threads",
+           "executor_for"]
 
 #: ``tcp://HOST:PORT`` (or ``tls://``): a Dask scheduler address as ``dask scheduler`` prints it.
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
@@ -56,14 +58,86 @@ class Executor(Protocol):
 
 
 class InProcessExecutor:
-    """Every item in this process, in list order (no cluster, no Dask import)."""
+    """Every item in this process: on ``threads`` threads of it at once, or one after the other.
+
+    With more than one thread and more than one item, each item runs on a thread of a pool of ``threads``
+    (:func:`corridornav.sim.runner.worker_thread`): the simulator's kernels are compiled ``nogil`` and run
+    single-threaded there, so one thread's kernels overlap another's numpy glue, which holds the interpreter. Results
+    come back as the items complete; at most ``threads`` run at once. When the consumer stops iterating (an
+    interrupt, an exception), the running items stop within one control period (they raise
+    :class:`~corridornav.sim.runner.BatchCancelled`, dropped) and the waiting ones never start. With one thread (or
+    one item) the items run in list order in the calling thread, with numba's multi-threaded kernels for large
+    batches. Either way the results are the same: a run depends on its own seed only.
+
+    Parameters
+    ----------
+    threads : int, optional
+        Threads (at least 1). Default :func:`default_threads`: the CPUs this process may use, at most 4.
+
+    Raises
+    ------
+    ConfigError
+        ``threads`` is not a positive integer.
+    """
 
     name = "in-process"
 
+    def __init__(self, threads: int | None = None) -> None:
+        if threads is None:
+            threads = default_threads()
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ConfigError(f"InProcessExecutor.threads: expected a positive integer, got {threads!r}")
+        self.threads = threads
+
     def run(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
-        """Yield ``(position, fn(item))`` in order."""
-        for k, item in enumerate(items):
-            yield k, fn(item)
+        """Yield ``(position, fn(item))``: as items complete on the threads, or in order with one thread."""
+        if self.threads == 1 or len(items) < 2:
+            for k, item in enumerate(items):
+                yield k, fn(item)
+            return
+        import concurrent.futures as cf
+
+        from corridornav.sim.runner import worker_thread
+
+        cancel = threading.Event()
+
+        def call(item: Any) -> Any:
+            with worker_thread(cancel):
+                return fn(item)
+
+        pool = cf.ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="corridornav-chunk")
+        todo = iter(enumerate(items))
+        running: dict[Any, int] = {}
+
+        def submit_next() -> None:
+            nxt = next(todo, None)
+            if nxt is not None:
+                running[pool.submit(call, nxt[1])] = nxt[0]
+
+        for _ in range(self.threads):
+            submit_next()
+        try:
+            while running:
+                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: running[f]):
+                    k = running.pop(fut)
+                    submit_next()
+                    yield k, fut.result()
+        finally:
+            cancel.set()  # the running items stop at their next period; their results (or BatchCancelled) are dropped
+            for fut in running:
+                fut.cancel()
+            pool.shutdown(wait=True)
+
+
+def default_threads() -> int:
+    """The CPUs this process may use (its affinity mask where the OS has one), at most 4 (measured:
+    ``benchmarks/bench_campaign_scale.py``)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on every OS
+        n = os.cpu_count() or 1
+    return max(1, min(n, 4))
 
 
 def check_scheduler_address(address: Any, where: str = "DaskExecutor.scheduler") -> str:

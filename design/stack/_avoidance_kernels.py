@@ -90,7 +90,7 @@ _P_SURF, _P_OB, _P_WIT = range(3)
 # argument), so the helpers called per robot or per point take scalars only; each stage is one loop over the robots.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _sign(x):  # pragma: no cover - compiled
     """``numpy.sign`` of a float: -1, 0, 1, or NaN."""
     if x > 0.0:
@@ -100,7 +100,7 @@ def _sign(x):  # pragma: no cover - compiled
     return x  # 0 (keeping its sign, as numpy) or NaN
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _nmin(a, b):  # pragma: no cover - compiled
     """``numpy.minimum`` of two floats (NaN propagates)."""
     if a < b or a != a:
@@ -108,7 +108,7 @@ def _nmin(a, b):  # pragma: no cover - compiled
     return b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _nmax(a, b):  # pragma: no cover - compiled
     """``numpy.maximum`` of two floats (NaN propagates)."""
     if a > b or a != a:
@@ -116,13 +116,13 @@ def _nmax(a, b):  # pragma: no cover - compiled
     return b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _clip(x, lo, hi):  # pragma: no cover - compiled
     """``numpy.clip`` of a float."""
     return _nmin(_nmax(x, lo), hi)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _force(d, d_min, d_max, a, b):  # pragma: no cover - compiled
     """Eq. (12) as ``force_magnitude``: ``a - b (d - d_min)^2`` clipped, 0 beyond ``d_max`` or for no echo."""
     if not (math.isfinite(d) and d <= d_max):
@@ -131,7 +131,7 @@ def _force(d, d_min, d_max, a, b):  # pragma: no cover - compiled
     return _nmax(a - b * (dc * dc), 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pairwise16(v, n):  # pragma: no cover - compiled
     """``numpy.sum`` of the first ``n`` (8 <= n <= 128) entries of ``v`` in numpy's pairwise order."""
     r0, r1, r2, r3, r4, r5, r6, r7 = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]
@@ -153,7 +153,7 @@ def _pairwise16(v, n):  # pragma: no cover - compiled
     return 0.0 + res
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _row_sum(v, n):  # pragma: no cover - compiled
     """``numpy.sum`` of a row of ``n`` entries (0.0 plus the sequential sum below 8, pairwise from 8)."""
     if n >= 8:
@@ -164,7 +164,7 @@ def _row_sum(v, n):  # pragma: no cover - compiled
     return 0.0 + res
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mask_and_force(r, x_tilde, prefer, has_prefer, c, tab, sm, bm, sn, bn, mem):  # pragma: no cover - compiled
     """``ObstacleSelector.mask``, the obstacle echoes' force (eq. 12), the echoes to remember, the tie-break side.
 
@@ -202,7 +202,7 @@ def mask_and_force(r, x_tilde, prefer, has_prefer, c, tab, sm, bm, sn, bn, mem):
     return any_row
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def legacy_side(c, tab, sm, bm, sn, x_a, side, fo, bo):  # pragma: no cover - compiled
     """``Avoidance._legacy_side`` with its forces: the strongest longitudinal push, ``f_r``, the latch."""
     n, m = sm.shape[1], sm.shape[2]
@@ -230,7 +230,7 @@ def legacy_side(c, tab, sm, bm, sn, x_a, side, fo, bo):  # pragma: no cover - co
         bo[_OBSTACLE, i], bo[_REMEMBERED, i], bo[_REFUSED, i] = obstacle, False, False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def echo_points(r, c, tab, nbi, nbb, sm, bm, bn):  # pragma: no cover - compiled
     """``Avoidance._echo_points`` for the robots with an obstacle: echo points, echoes, lateral extents.
 
@@ -300,7 +300,7 @@ def echo_points(r, c, tab, nbi, nbb, sm, bm, bn):  # pragma: no cover - compiled
             sm[_M_EY, i, j] = py + rr * s_mb
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def refresh_memory(dt, u_m, w_m, has_motion, c, sm, bm, bn, mx, my, mem, age, mlo, mhi, push_x, push_y):  # pragma: no cover
     """``_move_points`` and the memory's refresh of ``Avoidance._forces_and_gaps``; the pushing points listed.
 
@@ -350,7 +350,7 @@ def refresh_memory(dt, u_m, w_m, has_motion, c, sm, bm, bn, mx, my, mem, age, ml
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def avoidance_begin(r, x_tilde, prefer, has_prefer, dt, u_m, w_m, has_motion, c, ic, tab, nbi, nbb, sm, bm, sn, bn,
                     x_a, side, mx, my, mem, age, mlo, mhi, push_x, push_y):  # pragma: no cover - compiled
     """The period up to the remembered points' bearings; returns ``(fo, bo, n_push)``.
@@ -370,7 +370,7 @@ def avoidance_begin(r, x_tilde, prefer, has_prefer, dt, u_m, w_m, has_motion, c,
     return fo, bo, refresh_memory(dt, u_m, w_m, has_motion, c, sm, bm, bn, mx, my, mem, age, mlo, mhi, push_x, push_y)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def forces(c, tab, sm, bm, bn, mx, my, mem, mlo, mhi, push_b, fo, bo, pf, pb):  # pragma: no cover - compiled
     """Eq. (12) with the remembered points (``Avoidance._forces_and_gaps``): ``f_t``, ``f_r``, the points of the gaps.
 
@@ -421,7 +421,7 @@ def forces(c, tab, sm, bm, bn, mx, my, mem, mlo, mhi, push_b, fo, bo, pf, pb):  
         bn[_B_VIRT, i], bn[_B_NEAR, i], bn[_B_FRONT, i] = virt_any, near_any, front_any
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _near_side(has, o_lo, o_hi, x_near, front, half_width, reach_tan):  # pragma: no cover - compiled
     """The side of the robot's axis the whole obstacle is on (+1 right of it, -1 left, 0), if crossing it is out of reach.
 
@@ -435,7 +435,7 @@ def _near_side(has, o_lo, o_hi, x_near, front, half_width, reach_tan):  # pragma
     return ns if _nmax(room, 0.0) * reach_tan < shift else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def free_gaps(c, bn, pf, pb, bounds, has_bounds, witness, has_contact, fo, sn):  # pragma: no cover - compiled
     """:func:`~corridornav.design.stack.avoidance.free_gaps` (and the obstacle's side of the axis) per robot.
 
@@ -491,7 +491,7 @@ def free_gaps(c, bn, pf, pb, bounds, has_bounds, witness, has_contact, fo, sn): 
         sn[_S_NEAR_SIDE, i] = _near_side(has, y_lo, y_hi, x_near, front, c[_HW], c[_REACH_TAN])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def swing_hits(c, ic, bn, pf, pb, x_a, bh):  # pragma: no cover - compiled
     """:func:`~corridornav.design.stack.avoidance.swing_hits` per robot, the turn ``2 x_a`` (the side flip's).
 
@@ -532,7 +532,7 @@ def swing_hits(c, ic, bn, pf, pb, x_a, bh):  # pragma: no cover - compiled
         bh[_B_HIT_L, i], bh[_B_HIT_R, i] = hit_l, hit_r
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def governor(c, ic, bn, pf, pb, fo):  # pragma: no cover - compiled
     """``Avoidance._governor``: the speed factor from the obstacle points ahead that meet the robot's width."""
     n, mm = pf.shape[1], pf.shape[2]
@@ -549,7 +549,7 @@ def governor(c, ic, bn, pf, pb, fo):  # pragma: no cover - compiled
         fo[_SPEED, i] = _clip((cmin - stop) / span, 0.0, 1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _decide_side(f_t, f_r, gl, gr, ns, near_any, front_any, hit_l, hit_r, speed, tie, side, x_a, stuck, committed,
                  dt, fz, k):  # pragma: no cover - compiled
     """One robot of ``Avoidance._free_space``: ``(side, stuck, committed, refused)`` after this period.
@@ -582,7 +582,7 @@ def _decide_side(f_t, f_r, gl, gr, ns, near_any, front_any, hit_l, hit_r, speed,
     return (0.0 if done else new), stuck, committed and not done, refused
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def free_space(dt, c, ic, sn, bn, bh, force, has_force, x_a, side, stuck, committed, fo, bo):  # pragma: no cover
     """``Avoidance._free_space``'s side: by the wider gap, kept, flipped when blocked, refused, committed, released."""
     n = x_a.shape[0]
@@ -596,7 +596,7 @@ def free_space(dt, c, ic, sn, bn, bh, force, has_force, x_a, side, stuck, commit
         bo[_REMEMBERED, i], bo[_REFUSED, i] = bn[_B_VIRT, i], refused
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def impedance(e, c, x_a, side, fo):  # pragma: no cover - compiled
     """Eqs. (13)-(14) stepped exactly (``impedance_step``, ``e = exp(-K dt / B)``), eq. (15)'s ``psi``, eq. (11)."""
     k_gain, k_psi, gamma = c[_K], c[_KPSI], c[_GAMMA]
@@ -608,7 +608,7 @@ def impedance(e, c, x_a, side, fo):  # pragma: no cover - compiled
         fo[_OMEGA_P, i] = k_psi * psi + gamma * math.sin(psi) * math.cos(psi)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def avoidance_end(dt, e, c, ic, tab, sm, bm, sn, bn, bh, x_a, side, stuck, committed, mx, my, mem, mlo, mhi, push_b,
                   fo, bo, pf, pb, bounds, has_bounds, witness, has_contact, force, has_force):  # pragma: no cover
     """The rest of the period after :func:`avoidance_begin`: fills ``fo`` and ``bo``, updates the state in place."""

@@ -104,13 +104,13 @@ _B_CONS, _B_VA0, _B_VA1, _B_LV, _B_RV, _B_AHEAD = range(6)
 # loop over the robots that reads and writes the arrays; the per-robot arithmetic is in helpers of scalars and tuples.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _ok(v, rmin, rmax):  # pragma: no cover - compiled
     """A reading is valid: finite and strictly inside ``(range_min, range_max)``."""
     return math.isfinite(v) and v > rmin and v < rmax
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _side(ra, rb, spacing, left, drop, rmin, rmax, smax):  # pragma: no cover - compiled
     """One side pair (eqs. 16-17): ``(valid, sin term, mean range)``, as ``sonar_state``'s closed form."""
     oka = (not drop) and _ok(ra, rmin, rmax)
@@ -123,14 +123,14 @@ def _side(ra, rb, spacing, left, drop, rmin, rmax, smax):  # pragma: no cover - 
     return v, (s if v else 0.0), (rsa + rsb) / 2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _geometry(c):  # pragma: no cover - compiled
     """The constants of eqs. (16)-(18) as a tuple (passed to the per-robot helpers by value)."""
     return (c[_RMIN], c[_RMAX], c[_SMAX], c[_SP_L], c[_SP_R], c[_XS_L], c[_XS_R], c[_Y_L], c[_Y_R], c[_FAR_L],
             c[_FAR_R], c[_DIFF_D], c[_DWALL], c[_GX_A], c[_GX_B])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def observation_ok(r, wheels):  # pragma: no cover - compiled
     """Whether no reading is negative or infinite (NaN: never read) and every wheel speed is finite."""
     for i in range(r.shape[0]):
@@ -143,7 +143,7 @@ def observation_ok(r, wheels):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def pair_sines(r, idx, c):  # pragma: no cover - compiled
     """The values ``sin_phi`` of eq. (18) can take per robot: left pair, right pair, both; shape (N, 3).
 
@@ -161,7 +161,7 @@ def pair_sines(r, idx, c):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _measure(rd, tab, mode, drop_l, drop_r, g):  # pragma: no cover - compiled
     """Eqs. (16)-(18) / (10) for one robot from its 4 pair readings ``rd`` and ``asin`` table ``tab``.
 
@@ -198,7 +198,7 @@ def _measure(rd, tab, mode, drop_l, drop_r, g):  # pragma: no cover - compiled
     return dl, dr, sin_phi * diff_d, (phi if phi_ok else 0.0), x, x_ok and phi_ok, phi_ok, vl, vr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _foreign(s, x_prev0, p_prev00, width, wtol):  # pragma: no cover - compiled
     """Corridor, a locked robot: whether its left / right pair sees something the corridor cannot have there."""
     dl, dr, vl, vr = s[0], s[1], s[7], s[8]
@@ -213,7 +213,7 @@ def _foreign(s, x_prev0, p_prev00, width, wtol):  # pragma: no cover - compiled
     return vl and dev_l < -tol, vr and dev_r < -tol
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_measure(r, tab, idx, y, Y, width, follow, locked, ic, c, S, B, fo, bo):  # pragma: no cover - compiled
     """Stage 1: the previous estimate, the sonar states (``Estimator._measure``, ``_drop_foreign_sides``)."""
     g = _geometry(c)
@@ -239,7 +239,7 @@ def _stage_measure(r, tab, idx, y, Y, width, follow, locked, ic, c, S, B, fo, bo
         bo[_V0, i], bo[_V1, i], bo[_SVL, i], bo[_SVR, i] = s[5], s[6], s[7], s[8]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_ages(fresh, dt, age, interval, reuse):  # pragma: no cover - compiled
     """Each held reading's age (s) and reuse count (periods between its last two refreshes)."""
     for i in range(age.shape[0]):
@@ -253,7 +253,7 @@ def _stage_ages(fresh, dt, age, interval, reuse):  # pragma: no cover - compiled
                 age[i, j] = a + dt
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _track_width(dl, dr, svl, svr, width, wide, locked, wtol, lim):  # pragma: no cover - compiled
     """Corridor: track ``d_left + d_right`` (``Estimator._track_width``): ``(consistent, width, wide)``."""
     both = svl and svr
@@ -271,7 +271,7 @@ def _track_width(dl, dr, svl, svr, width, wide, locked, wtol, lim):  # pragma: n
     return ok or renew or not locked, width, wide
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _fuzzy_product(dl, dr, vl, vr, follow, mode, lo, hi, two_d_wall):  # pragma: no cover - compiled
     """Table 1's first input (m^2) from the valid sides (``Estimator._fuzzy_product``)."""
     if mode == _CORRIDOR:
@@ -288,7 +288,7 @@ def _fuzzy_product(dl, dr, vl, vr, follow, mode, lo, hi, two_d_wall):  # pragma:
     return lo * (t * t)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_predict(wheels, dt, y, Y, width, wide, locked, follow, ic, c, c1, c2, S, B, fo, bo, yp,
                    Yp):  # pragma: no cover - compiled
     """Stage 2: the tracked width, Table 1's factors, the odometric prediction (eqs. 19-20, 24) in information form."""
@@ -321,7 +321,7 @@ def _stage_predict(wheels, dt, y, Y, width, wide, locked, follow, ic, c, c1, c2,
         S[_S_PQ00, i], S[_S_PQ01, i], S[_S_PQ10, i], S[_S_PQ11, i] = p00, p01, p10, p11
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_valid(fresh, idx, follow, await_, turn, ic, c, B, bo, S):  # pragma: no cover - compiled
     """Stage 3: the components the sonar may update (``Estimator._valid``); the re-acquisition after a switch."""
     mode, corner, reacq = ic[_MODE], ic[_CORNER_SWITCH] == 1, c[_REACQ]
@@ -342,7 +342,7 @@ def _stage_valid(fresh, idx, follow, await_, turn, ic, c, B, bo, S):  # pragma: 
         B[_B_VA1, i] = bo[_V1, i] and ok
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _variance(rv, age, interval, u, motion, noise_rel, floor):  # pragma: no cover - compiled
     """A held reading's variance (m^2) and its ``sqrt(.)**2`` as ``sonar_covariance`` squares its sigma."""
     age = age if math.isfinite(age) else 0.0
@@ -355,7 +355,7 @@ def _variance(rv, age, interval, u, motion, noise_rel, floor):  # pragma: no cov
     return sig2, (0.0 if (math.isnan(v) or v == math.inf) else v)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _covariance(phi, svl, svr, mode, sq, g):  # pragma: no cover - compiled
     """``(C00, C01, C11)``: ``sonar_covariance``'s closed form for one robot; ``sq`` the 4 pair readings' variances."""
     sp = (g[3], g[4])
@@ -392,7 +392,7 @@ def _covariance(phi, svl, svr, mode, sq, g):  # pragma: no cover - compiled
     return c00, c01, c11
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _gate(nu0, nu1, s0, s1, v0, v1, consistent, locked, n0, n1, thr, gr, grx, meas):  # pragma: no cover - compiled
     """Per-component chi-square(1) gate with its counters ``n0, n1`` (``Estimator._gate``); ``meas``: the predicted
     heading is within the pairs' range (no relocalisation otherwise).
@@ -414,7 +414,7 @@ def _gate(nu0, nu1, s0, s1, v0, v1, consistent, locked, n0, n1, thr, gr, grx, me
     return rej0, rej1, reloc0, reloc1 and meas, n0, n1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _widened(pp, nu0, nu1, reloc0, reloc1, xo0, xo1):  # pragma: no cover - compiled
     """The prediction with the relocalised components' variances widened by their innovations: ``(y, Y)`` as 6."""
     a = pp[0] + (nu0 * nu0 if reloc0 else 0.0)
@@ -428,7 +428,7 @@ def _widened(pp, nu0, nu1, reloc0, reloc1, xo0, xo1):  # pragma: no cover - comp
 
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_noise(r, idx, age, interval, width, follow, locked, ic, c, S, B, fo, bo):  # pragma: no cover - compiled
     """Stage 4: the readings' variances, the sonar states' covariance scaled by R1, the one-sided ``x_tilde``."""
     g = _geometry(c)
@@ -458,7 +458,7 @@ def _stage_noise(r, idx, age, interval, width, follow, locked, ic, c, S, B, fo, 
         S[_S_R00, i], S[_S_R01, i], S[_S_R10, i], S[_S_R11, i] = R00, R01, R10, R11
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_fuse(rejects, locked, held, held_P, yp, Yp, yo, Yo, ic, c, S, B, fo, bo):  # pragma: no cover - compiled
     """Stage 5: the gate and its relocalisation, the sonar's information (eq. 26), the fusion (eqs. 27-28)."""
     kind = ic[_KIND]
@@ -505,7 +505,7 @@ def _stage_fuse(rejects, locked, held, held_P, yp, Yp, yo, Yo, ic, c, S, B, fo, 
         yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = i0, i1, I00, I01, I10, I11
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _restart(y0, y1, a, b, cc, d, x0, x1, x_std, heading_var):  # pragma: no cover - compiled
     """The filter restarted at ``(x0, x1)`` (``Estimator._apply_switch``): ``x_tilde`` std ``x_std``, the heading's
     variance widened by ``heading_var``; ``(y, Y)`` as 6 from the current ``(y, Y)``."""
@@ -517,7 +517,7 @@ def _restart(y0, y1, a, b, cc, d, x0, x1, x_std, heading_var):  # pragma: no cov
     return q00 * x0 + q01 * x1, q10 * x0 + q11 * x1, q00, q01, q10, q11
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _corner(xf1, ahead, d_front, follow, lost, locked, end_seen, seen, two_geoms, c):  # pragma: no cover - compiled
     """Wall modes (``Estimator._switch_corner``): ``(switched, concave, convex, turn, x_new0, x_new1, x_std)``.
 
@@ -541,7 +541,7 @@ def _corner(xf1, ahead, d_front, follow, lost, locked, end_seen, seen, two_geoms
             corner_x_std if concave else initial_x_std)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _opening(front, rear, side_ok, lim, count):  # pragma: no cover - compiled
     """A side open (no consistent pair, nothing within ``lim``) for ``count`` periods; whether it is opening."""
     far = ((not math.isfinite(front)) or front >= lim) and ((not math.isfinite(rear)) or rear >= lim)
@@ -549,7 +549,7 @@ def _opening(front, rear, side_ok, lim, count):  # pragma: no cover - compiled
     return count, count > 0 or (not math.isfinite(front)) or front >= lim
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_ahead(r, front_idx, front_x, front_cos, c, S, B):  # pragma: no cover - compiled
     """A surface square to the path ahead (``Estimator._front_wall``): ``B[ahead]``, ``S[d_front]`` (m, from the
     robot's centre)."""
@@ -571,7 +571,7 @@ def _stage_ahead(r, front_idx, front_x, front_cos, c, S, B):  # pragma: no cover
         S[_S_DF, i] = lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _switch_to(i, yo, Yo, x0, x1, x_std, rejects, locked, heading_var):  # pragma: no cover - compiled
     """Restart robot ``i``'s filter at ``(x0, x1)`` (a switch: rare, so the array arguments' cost does not matter)."""
     yo[i, 0], yo[i, 1], Yo[i, 0, 0], Yo[i, 0, 1], Yo[i, 1, 0], Yo[i, 1, 1] = _restart(
@@ -581,7 +581,7 @@ def _switch_to(i, yo, Yo, x0, x1, x_std, rejects, locked, heading_var):  # pragm
     rejects[i, 1] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_ends(r, fresh, eidx, track, width, gone, broke, ended, ic, c, bo):  # pragma: no cover - compiled
     """Per side, whether its wall was seen to end (``Estimator._track_wall_ends``): rows 0 left, 1 right of
     ``gone``, ``broke``, ``ended``; ``eidx`` the pairs' front and rear transducers (left front, left rear, right
@@ -607,7 +607,7 @@ def _stage_ends(r, fresh, eidx, track, width, gone, broke, ended, ic, c, bo):  #
             gone[sd, i] = True if lost else (False if back else g)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_lost(dt, follow, turn, lost, bo):  # pragma: no cover - compiled
     """Wall modes: how long the followed wall has been lost (``Estimator._lost``, s)."""
     for i in range(follow.shape[0]):
@@ -616,7 +616,7 @@ def _stage_lost(dt, follow, turn, lost, bo):  # pragma: no cover - compiled
         lost[i] = 0.0 if (followed or turn[i] != 0) else lost[i] + dt
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_switch_corner(yo, Yo, follow, turn, lost, ended, await_, rejects, locked, ic, c, S, B,
                          bo):  # pragma: no cover - compiled
     """Wall modes: the corner switch (``Estimator._switch_corner``), after :func:`_stage_ends`."""
@@ -642,7 +642,7 @@ def _stage_switch_corner(yo, Yo, follow, turn, lost, ended, await_, rejects, loc
             turn[i] = tr
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_junction(r, idx, yo, Yo, width, open_l, open_r, ended, diag, diag_sgn, diag_y, diag_sin, await_, turn,
                     rejects, locked, ic, c, S, B, bo):  # pragma: no cover - compiled
     """Corridor: at an L-turn or T-junction take the branch (``Estimator._switch_junction``); an open side counts where
@@ -684,7 +684,7 @@ def _stage_junction(r, idx, yo, Yo, width, open_l, open_r, ended, diag, diag_sgn
             bo[_SW, i] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_side(yo, Yo, follow, lost, await_, rejects, locked, c, S, B, bo):  # pragma: no cover - compiled
     """Wall modes, both pairs: the followed wall lost for ``wall_lost`` s and a wall on the other side: follow it."""
     wall_lost = c[_WALL_LOST]
@@ -699,7 +699,7 @@ def _stage_side(yo, Yo, follow, lost, await_, rejects, locked, c, S, B, bo):  # 
             bo[_SW, i] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def estimator_step(r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P, rejects, locked, await_, turn,
                    width, wide, follow, lost, gone, broke, ended, open_l, open_r, ic, c, idx, front_idx, front_x,
                    front_cos, c1, c2, eidx, track, diag, diag_sgn, diag_y, diag_sin):  # pragma: no cover - compiled
@@ -773,7 +773,7 @@ def estimator_step(r, fresh, wheels, dt, tab, y, Y, age, interval, held, held_P,
     return fo, bo, P, yo, Yo, yp, Yp
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stage_output(yo, Yo, held, held_P, lost, hold, wall_lost, S, fo, bo, P):  # pragma: no cover - compiled
     """The estimate ``(Y^-1 y, Y^-1)`` (the held one for the ``"sonar"`` estimator) and the sonar's share of Y."""
     for i in range(yo.shape[0]):

@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _np_sinc_pi(half):  # pragma: no cover - compiled
     """``numpy.sinc(half / pi)`` evaluated the way numpy does (``sin(pi x) / (pi x)``, 1e-20 at 0)."""
     x = half / math.pi
@@ -58,7 +58,7 @@ def _np_sinc_pi(half):  # pragma: no cover - compiled
     return math.sin(y) / y
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _law_sinc(x):  # pragma: no cover - compiled
     """``sin(x)/x`` as :mod:`corridornav.analysis.backend` evaluates it (Taylor series for ``|x| < 1e-4``)."""
     if abs(x) < 1e-4:
@@ -67,7 +67,7 @@ def _law_sinc(x):  # pragma: no cover - compiled
     return math.sin(x) / x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def predict_one(y0, y1, a, b, c, d, f00, f01, f10, f11, q00, q01, q10, q11, v0, v1, has_x_pred):  # pragma: no cover
     """Eq. (24) for one robot (the body of :func:`predict_information2`), scalars in, scalars out.
 
@@ -94,7 +94,7 @@ def predict_one(y0, y1, a, b, c, d, f00, f01, f10, f11, q00, q01, q10, q11, v0, 
     return q00 * v0 + q01 * v1, q10 * v0 + q11 * v1, q00, q01, q10, q11
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def predict_information2(y, Y, F, Q, x_pred, has_x_pred):  # pragma: no cover - compiled
     """Eq. (24) for ``N`` 2-state filters: ``Y+ = [F Y^-1 F^T + Q]^-1``; ``y+ = Y+ x_pred`` or ``L y``.
 
@@ -121,7 +121,7 @@ def predict_information2(y, Y, F, Q, x_pred, has_x_pred):  # pragma: no cover - 
     return yo, Yo
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def observation_one(z0, z1, a, b, c, d, m0, m1):  # pragma: no cover - compiled
     """Eq. (26) with ``H = I`` for one robot (the body of :func:`observation_information2`).
 
@@ -140,7 +140,7 @@ def observation_one(z0, z1, a, b, c, d, m0, m1):  # pragma: no cover - compiled
     return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def observation_information2(z, R, mask):  # pragma: no cover - compiled
     """Eq. (26) with ``H = I`` for ``N`` 2-component observations: ``I = R^-1``, ``i = R^-1 z``.
 
@@ -167,7 +167,7 @@ def observation_information2(z, R, mask):  # pragma: no cover - compiled
     return io, Io
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _tri(x, lo, hi, n_sets, j):  # pragma: no cover - compiled
     """Degree of set ``j`` of ``n_sets`` equally spaced triangles on ``[lo, hi]`` (x clamped)."""
     x = min(max(x, lo), hi)
@@ -175,7 +175,7 @@ def _tri(x, lo, hi, n_sets, j):  # pragma: no cover - compiled
     return max(0.0, 1.0 - abs(x - (lo + h * j)) / h)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def fuzzy_one(p, d, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pragma: no cover - compiled
     """Table 1's ``(R1, R2)`` for one robot (the body of :func:`fuzzy_factors`)."""
     if math.isnan(p):
@@ -197,7 +197,7 @@ def fuzzy_one(p, d, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pragma: no cove
     return s1 / tot, s2 / tot
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fuzzy_factors(product, diff, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pragma: no cover - compiled
     """Table 1's R1, R2 for ``N`` robots (fuzzy mean of the eight rules' singletons).
 
@@ -224,7 +224,7 @@ def fuzzy_factors(product, diff, p_lo, p_hi, d_lo, d_hi, c1, c2, use_min):  # pr
     return r1, r2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def odometry_one(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compiled
     """Eq. (20) for one robot (the body of :func:`odometry_step_nb`): ``(x_tilde, phi)`` after the period."""
     po = phi + omega * dt
@@ -234,7 +234,7 @@ def odometry_one(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compi
     return x_tilde + u * dt * math.sin(po), po
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def jacobian01_one(phi, u, omega, dt, exact):  # pragma: no cover - compiled
     """The one non-trivial entry ``F[0, 1]`` of eq. (20)'s Jacobian for one robot (``F[0, 0] = F[1, 1] = 1``)."""
     if exact:
@@ -243,7 +243,7 @@ def jacobian01_one(phi, u, omega, dt, exact):  # pragma: no cover - compiled
     return u * dt * math.cos(phi + omega * dt)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def noise_one(phi, v_l, v_r, dt, b, wheel_noise, q_tick, radius_error, track_error, f0, f1):  # pragma: no cover
     """``(Q00, Q01, Q11)`` of eq. (24)'s process noise for one robot (the body of :func:`odometry_noise_nb`)."""
     qt2 = q_tick**2
@@ -262,7 +262,7 @@ def noise_one(phi, v_l, v_r, dt, b, wheel_noise, q_tick, radius_error, track_err
             var_t + f1**2 * dt)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def odometry_step_nb(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - compiled
     """Eq. (20) over ``N`` robots (all (N,) arrays; ``exact``: the closed form, else the paper's)."""
     n = x_tilde.shape[0]
@@ -273,7 +273,7 @@ def odometry_step_nb(x_tilde, phi, u, omega, dt, exact):  # pragma: no cover - c
     return xo, po
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def odometry_jacobian_nb(phi, u, omega, dt, exact):  # pragma: no cover - compiled
     """Jacobian of eq. (20), shape (N, 2, 2)."""
     n = phi.shape[0]
@@ -285,7 +285,7 @@ def odometry_jacobian_nb(phi, u, omega, dt, exact):  # pragma: no cover - compil
     return F
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def odometry_noise_nb(phi, wheels, dt, b, wheel_noise, q_tick, radius_error, track_error, f0, f1):  # pragma: no cover
     """Process noise ``Q`` of eq. (24) for one period, shape (N, 2, 2) (see :func:`.odometry.odometry_noise`)."""
     n = phi.shape[0]
@@ -300,7 +300,7 @@ def odometry_noise_nb(phi, wheels, dt, b, wheel_noise, q_tick, radius_error, tra
     return Q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def law_commands(x_tilde, phi, k1, k2, a1, a2, k, u_d):  # pragma: no cover - compiled
     """Eqs. (3), (7), (9) (clipped linear speed) over ``N`` robots: ``(u, omega)``, each shape (N,)."""
     n = x_tilde.shape[0]
@@ -318,7 +318,7 @@ def law_commands(x_tilde, phi, k1, k2, a1, a2, k, u_d):  # pragma: no cover - co
     return u, w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def state_one(y0, y1, a, b, c, d):  # pragma: no cover - compiled
     """``(x0, x1, P00, P01, P10, P11)`` of ``(Y^-1 y, Y^-1)`` for one robot (the body of :func:`state_from_info2`)."""
     det = a * d - b * c
@@ -326,7 +326,7 @@ def state_one(y0, y1, a, b, c, d):  # pragma: no cover - compiled
     return p00 * y0 + p01 * y1, p10 * y0 + p11 * y1, p00, p01, p10, p11
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def state_from_info2(y, Y):  # pragma: no cover - compiled
     """``(x, P) = (Y^-1 y, Y^-1)`` for ``N`` 2-state filters (closed-form inverse), shapes (N, 2), (N, 2, 2)."""
     n = y.shape[0]
@@ -338,7 +338,7 @@ def state_from_info2(y, Y):  # pragma: no cover - compiled
     return x, P
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def avoidance_inputs(wheels, x_use, turn, wall_lost, follow, corridor, width, track):  # pragma: no cover - compiled
     """The avoidance's inputs from the estimate (``Controller._avoidance``), each (N,) or (N, 2).
 
@@ -366,7 +366,7 @@ def avoidance_inputs(wheels, x_use, turn, wall_lost, follow, corridor, width, tr
     return rows, bounds
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def command_glue(u, w, psi, omega_p, speed, x_tilde, turn, target, u_d, k, omega_max, half_track,
                  wheel_max):  # pragma: no cover - compiled
     """The commands after the law (``Controller._speed``, ``w + omega_p``, :func:`.interface.saturate`).
@@ -396,7 +396,7 @@ def command_glue(u, w, psi, omega_p, speed, x_tilde, turn, target, u_d, k, omega
     return out, sat
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def info_arrays(x_tilde, phi, used, rejected, relocalised):  # pragma: no cover - compiled
     """``Command.info``'s ``sonar_state`` (N, 2) (``SonarState.z``) and, as rows of one (3, N) bool array,
     ``sonar_used``, ``gate_rejected`` and ``relocalised`` (each mask's ``any`` over its two components)."""
