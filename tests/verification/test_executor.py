@@ -134,7 +134,8 @@ def test_an_interrupt_keeps_the_completed_chunks(whole):
 
     chunks = campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=4)
     with pytest.raises(CampaignInterrupted, match="campaign interrupted after") as info:
-        run_campaigns([PAPER, STIFF], ROBOT, SPEC, progress=progress, chunk=4)
+        # one after the other: the three completed chunks are the first three
+        run_campaigns([PAPER, STIFF], ROBOT, SPEC, progress=progress, chunk=4, executor=InProcessExecutor(1))
     part = info.value.results
     done = sorted(np.concatenate([c.index for c in chunks[:3]]).tolist())
     assert len(part) == 2 and all(p.partial for p in part) and not whole[0].partial
@@ -144,6 +145,104 @@ def test_an_interrupt_keeps_the_completed_chunks(whole):
     claim = deployed_safety_claim(part[0], 0.01)
     assert claim.evidence["runs"] == len(done) < SPEC.runs and claim.evidence["partial"] is True
     assert part[0].summary()["partial"] is True and part[0].summary()["runs_planned"] == SPEC.runs
+
+
+@pytest.mark.slow
+def test_threads_equal_one_after_the_other_and_an_interrupt_keeps_what_completed(whole):
+    """In-process chunks on 1, 2 or 3 threads: the same records and traces bit for bit; interrupted, the result holds
+    exactly the chunks that came back (on threads, not necessarily the first ones), each run as in the whole."""
+    one = run_campaigns([PAPER, STIFF], ROBOT, SPEC, chunk=3, executor=InProcessExecutor(1))
+    for threads in (2, 3):
+        many = run_campaigns([PAPER, STIFF], ROBOT, SPEC, chunk=3, executor=InProcessExecutor(threads))
+        for a, b in zip(one, many, strict=True):
+            assert _records(a) == _records(b)
+            for r in a.runs:
+                _same_run(a.trace(r.index), b.trace(r.index))
+    calls = []
+
+    def progress(text):
+        calls.append(text)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    chunks = campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=3)
+    with pytest.raises(CampaignInterrupted) as info:
+        run_campaigns([PAPER, STIFF], ROBOT, SPEC, progress=progress, chunk=3, executor=InProcessExecutor(2))
+    part = info.value.results
+    got = {r.index for r in part[0].runs}
+    came_back = [c for c in chunks if set(c.index.tolist()) <= got]
+    assert len(came_back) == 3 and got == {int(i) for c in came_back for i in c.index}
+    for p, w in zip(part, whole, strict=True):
+        assert p.partial and _records(p) == [r.to_dict() for r in w.runs if r.index in got]
+
+
+def test_threads_cancel_the_running_items_when_the_consumer_stops():
+    """Closing the stream (what an interrupt does) stops the items still running at their next control period
+    (BatchCancelled) and never starts the waiting ones."""
+    from corridornav.sim.runner import BatchCancelled
+
+    seen = []
+
+    def item(duration):
+        try:
+            simulate_batch("paper-corridor-clear", ROBOT, PAPER, seeds=[1], duration=duration)
+        except BatchCancelled:
+            seen.append(("cancelled", duration))
+            raise
+        seen.append(("finished", duration))
+        return duration
+
+    # the short item comes back first; each long one would run 3,000 s of robot time
+    stream = InProcessExecutor(2).run(item, [0.5, 3000.0, 3000.0, 3000.0])
+    assert next(stream) == (0, 0.5)
+    stream.close()  # waits for the running items: they stop within a period
+    # item 1 was running; item 2 was submitted when item 0 came back (running, or cancelled before it started);
+    # item 3 never was
+    assert seen[0] == ("finished", 0.5) and ("cancelled", 3000.0) in seen
+    assert set(seen[1:]) == {("cancelled", 3000.0)} and len(seen) <= 3
+
+
+def test_an_item_that_fails_on_a_thread_raises_in_the_caller():
+    def item(k):
+        if k == 1:
+            raise ValueError("item 1 failed")
+        return k
+
+    with pytest.raises(ValueError, match="item 1 failed"):
+        list(InProcessExecutor(2).run(item, [0, 1, 2]))
+
+
+def test_worker_threads_run_the_serial_kernels_and_restore_the_caller():
+    import threading
+
+    from corridornav.sim._kernels import PARALLEL_MIN, parallel_for, serial_kernels
+    from corridornav.sim.runner import worker_thread
+
+    assert parallel_for(PARALLEL_MIN) and not parallel_for(PARALLEL_MIN - 1)
+    with worker_thread(threading.Event()):
+        assert not parallel_for(10 * PARALLEL_MIN)
+        with serial_kernels():
+            pass
+        assert not parallel_for(10 * PARALLEL_MIN)  # a nested block restores what it found
+    assert parallel_for(PARALLEL_MIN)
+    out = []
+    with serial_kernels():  # thread-local: another thread still runs the multi-threaded kernels
+        t = threading.Thread(target=lambda: out.append(parallel_for(PARALLEL_MIN)))
+        t.start()
+        t.join()
+    assert out == [True]
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_bad_thread_count_is_named(threads):
+    with pytest.raises(ConfigError, match=r"InProcessExecutor.threads: expected a positive integer, got"):
+        InProcessExecutor(threads)
+
+
+def test_default_threads_is_this_process_cpus_at_most_4():
+    from corridornav.verification.executor import default_threads
+
+    assert 1 <= default_threads() <= 4 and InProcessExecutor().threads == default_threads()
 
 
 def _wrapped_interrupt():
