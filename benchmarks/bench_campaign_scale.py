@@ -1,7 +1,8 @@
 """Campaign throughput in-process against a 2-worker Dask ``LocalCluster``, and what 30,000 runs would take.
 
-    python benchmarks/bench_campaign_scale.py [--runs 600] [--map paper-corridor] [--chunk 100] [--workers 2]
+    python benchmarks/bench_campaign_scale.py [--runs 600] [--map paper-corridor] [--chunk 256] [--workers 2]
                                               [--target-runs 30000] [--no-cluster] [--worker-threads 1]
+                                              [--threads T] [--no-sequential]
 
 One gain set (the paper's) on one map, the campaign of :func:`corridornav.verification.campaign.campaign_spec_for`
 (``paper-corridor`` task: start envelope, faults, the spec's obstacle layouts), traces not kept (what a large campaign
@@ -13,9 +14,9 @@ executors' work independently of other load. Printed:
 * wall time, runs/s and robot-steps/s (steps counted from each record's ``t_end``) of each executor, and their
   ratio;
 * peak resident memory (``resource.getrusage(...).ru_maxrss``) of this process and of each worker;
-* the records of the two executors compared (they must be identical: a run depends on its seed only);
+* the records of the executors compared (they must be identical: a run depends on its seed only);
 * the extrapolation to ``--target-runs`` at the measured rate, against the issue's target (30,000 runs in
-  <= 2 min, < 2 GB). The extrapolation is linear in the run count (the chunks are independent and of fixed size);
+  <= 2 min, < 2 GB); with ``--runs 30000`` the figure is measured, not extrapolated. The extrapolation is linear in the run count (the chunks are independent and of fixed size);
   the memory estimate adds the records (measured bytes per record) to the measured peak.
 """
 
@@ -29,7 +30,8 @@ import time
 from typing import Any
 
 from corridornav.design import load_robot, load_task
-from corridornav.verification.campaign import campaign_spec_for, run_campaigns
+from corridornav.verification.campaign import DEFAULT_CHUNK, campaign_spec_for, run_campaigns
+from corridornav.verification.executor import InProcessExecutor
 
 from corridornav import load_gains
 
@@ -74,8 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=600)
     ap.add_argument("--map", default="paper-corridor")
-    ap.add_argument("--chunk", type=int, default=100, help="robots per chunk (default 100: 6 chunks for 600 runs, "
-                    "so that 2 workers get equal shares; DEFAULT_CHUNK is 256)")
+    ap.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, help=f"robots per chunk (default {DEFAULT_CHUNK}, "
+                    "DEFAULT_CHUNK)")
+    ap.add_argument("--threads", type=int, default=None, help="threads of the in-process executor (default: the CPUs, "
+                    "at most 4)")
+    ap.add_argument("--no-sequential", action="store_true", help="skip the in-process run one chunk after the other")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--target-runs", type=int, default=30_000)
     ap.add_argument("--no-cluster", action="store_true")
@@ -92,11 +97,19 @@ def main(argv: list[str] | None = None) -> int:
     run_campaigns([gains], robot, warm, keep_traces=False)
     print(f"  in-process warm-up (JIT / cache load): {time.perf_counter() - t0:.2f} s")
     base_mb = _peak_mb()
-    local, t_local, cpu_local = _timed("in-process", gains, robot, spec, chunk=args.chunk)
+    threaded = InProcessExecutor(args.threads)
+    local, t_local, cpu_local = _timed(f"in-process, {threaded.threads} threads", gains, robot, spec, chunk=args.chunk,
+                                       executor=threaded)
     peak_local = _peak_mb()
     print(f"  peak RSS of this process: {peak_local:.0f} MB (before the measured run: {base_mb:.0f} MB)")
     rate_local = local.n_runs / t_local
     rates = {"in-process": rate_local}
+    if not args.no_sequential:
+        seq, t_seq, _ = _timed("in-process, one by one", gains, robot, spec, chunk=args.chunk,
+                               executor=InProcessExecutor(1))
+        rates["one by one"] = seq.n_runs / t_seq
+        same = [r.to_dict() for r in seq.runs] == [r.to_dict() for r in local.runs]
+        print(f"  records identical: {same}; threads / one by one: {rate_local / rates['one by one']:.2f}x runs/s")
 
     if not args.no_cluster:
         try:
@@ -122,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
                 worker_mb = client.run(_peak_mb)
                 print("  peak RSS per worker: " + ", ".join(f"{v:.0f} MB" for v in worker_mb.values()))
                 same = [r.to_dict() for r in dask.runs] == [r.to_dict() for r in local.runs]
-                print(f"  records of the two executors identical: {same}")
+                print(f"  records identical to in-process: {same}")
                 rates["dask"] = dask.n_runs / t_dask
                 print(f"  ratio cluster / in-process: {rates['dask'] / rate_local:.2f}x runs/s")
 
@@ -135,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {name:<12} {secs:8.1f} s ({secs / TARGET_SECONDS:.2f}x the 2-min budget, "
               f"{'meets' if secs <= TARGET_SECONDS else 'misses'} it); memory ~{mem_gb:.2f} GB "
               f"({per_record:.0f} B per record), {'meets' if mem_gb < TARGET_GB else 'misses'} < {TARGET_GB:g} GB")
+    if local.n_runs >= args.target_runs:
+        print(f"  measured, not extrapolated: {local.n_runs} runs in-process in {t_local:.1f} s, peak RSS "
+              f"{peak_local / 1024:.2f} GB")
     need = args.target_runs / TARGET_SECONDS
     print(f"  needed: {need:.0f} runs/s; " + ", ".join(f"{k} reaches {v:.1f} ({v / need:.2f}x)" for k, v in rates.items()))
     return 0

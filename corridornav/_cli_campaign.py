@@ -58,7 +58,9 @@ def _progress(stream: Any) -> Callable[[str], None]:
 
 def _executor(args: argparse.Namespace) -> Any:
     if args.scheduler is None:
-        return None
+        from corridornav.verification.executor import InProcessExecutor
+
+        return InProcessExecutor(args.threads)
     from corridornav.verification.executor import DaskExecutor
 
     return DaskExecutor(args.scheduler, timeout=args.connect_timeout, where="campaign --scheduler")
@@ -116,10 +118,13 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     spec = campaign_spec_for(task, robot, runs=args.runs, seed=args.seed, duration=args.duration, **maps)
     chunk = args.chunk or DEFAULT_CHUNK
     longest = spec.duration or max(load_scenario(m).duration for m in spec.maps)
-    check_memory(chunk, longest, robot, "campaign --chunk")
-    target = args.safety_target if args.safety_target is not None else task.safety_target
+    in_process = args.scheduler is None
     executor = _executor(args)
-    where = "in-process" if executor is None else f"Dask scheduler {executor.address} ({executor.workers()} workers)"
+    # in-process, each thread holds one chunk's recordings at a time
+    check_memory(chunk * (executor.threads if in_process else 1), longest, robot, "campaign --chunk")
+    target = args.safety_target if args.safety_target is not None else task.safety_target
+    where = (f"in-process ({executor.threads} thread{'s' if executor.threads > 1 else ''})" if in_process
+             else f"Dask scheduler {executor.address} ({executor.workers()} workers)")
     sys.stderr.write(f"corridornav campaign: gains {gains.name!r} on robot {robot.name!r}, {spec.runs} runs over "
                      f"{', '.join(spec.maps)} (seed {spec.seed}), {where}, chunks of at most {chunk} robots\n")
     interrupted = False
@@ -129,7 +134,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     except CampaignInterrupted as stop:
         res, interrupted = stop.results[0], True
     finally:
-        if executor is not None:
+        if not in_process:
             executor.close()
     if sys.stderr.isatty():
         sys.stderr.write("\n")
@@ -173,6 +178,8 @@ def register(sub: Any) -> None:
                    help="override every map's duration, s (default: each map's)")
     c.add_argument("--scheduler", type=scheduler_address, default=None, metavar="tcp://HOST:PORT",
                    help="run the chunks on this Dask scheduler's workers (needs corridornav[distributed])")
+    c.add_argument("--threads", type=count("campaign --threads", 1), default=None, metavar="T",
+                   help="in-process: chunks run on T threads at once (default: this process's CPUs, at most 4)")
     c.add_argument("--connect-timeout", type=positive("campaign --connect-timeout"), default=10.0, metavar="S",
                    help="how long to wait for the scheduler, s (default 10)")
     c.add_argument("--chunk", type=count("campaign --chunk", 1), default=None, metavar="K",

@@ -386,6 +386,77 @@ def _points_surface_distance_nb(pts, segs, circs, verts, off):  # pragma: no cov
     return out
 
 
+def widest_free_run(centre: np.ndarray, normal: np.ndarray, s: np.ndarray, step: float, segs: np.ndarray,
+                    circs: np.ndarray, polygons: Sequence[np.ndarray] = ()) -> int:
+    """The longest run of consecutive points ``centre + s[j] normal`` farther than ``step`` from every surface (not
+    inside a polygon), in points. One compiled pass: each point's test is :func:`points_surface_distance`'s distance
+    against ``step``, with a surface skipped when its bounding box lies farther than ``step`` from the point (its
+    distance is then beyond ``step`` too, so no answer changes)."""
+    polys = [np.asarray(q, dtype=float).reshape(-1, 2) for q in polygons]
+    verts = np.ascontiguousarray(np.vstack(polys)) if polys else np.zeros((0, 2))
+    off = np.concatenate([[0], np.cumsum([len(q) for q in polys])]).astype(np.int64)
+    c = np.asarray(centre, dtype=float).reshape(2)
+    nrm = np.asarray(normal, dtype=float).reshape(2)
+    return int(_widest_free_run_nb(float(c[0]), float(c[1]), float(nrm[0]), float(nrm[1]),
+                                   np.ascontiguousarray(s, dtype=float), float(step),
+                                   np.ascontiguousarray(np.asarray(segs, dtype=float).reshape(-1, 4)),
+                                   np.ascontiguousarray(np.asarray(circs, dtype=float).reshape(-1, 3)), verts, off))
+
+
+@njit(cache=True, nogil=True)
+def _widest_free_run_nb(cx, cy, nx, ny, s, step, segs, circs, verts, off):  # pragma: no cover - compiled
+    n = s.shape[0]
+    xs = np.empty(n)
+    ys = np.empty(n)
+    for j in range(n):
+        xs[j] = cx + s[j] * nx  # numpy's centre[None, :] + s[:, None] * normal[None, :], element by element
+        ys[j] = cy + s[j] * ny
+    # the segments whose bounding box comes within step of the points' box (the others are farther than step from
+    # every point)
+    lox, hix = np.min(xs) - step, np.max(xs) + step
+    loy, hiy = np.min(ys) - step, np.max(ys) + step
+    near = np.empty(segs.shape[0], dtype=np.int64)
+    m = 0
+    for k in range(segs.shape[0]):
+        if (min(segs[k, 0], segs[k, 2]) <= hix and max(segs[k, 0], segs[k, 2]) >= lox
+                and min(segs[k, 1], segs[k, 3]) <= hiy and max(segs[k, 1], segs[k, 3]) >= loy):
+            near[m] = k
+            m += 1
+    best = 0
+    run = 0
+    for j in range(n):
+        px = xs[j]
+        py = ys[j]
+        free = True
+        for q in range(m):
+            k = near[q]
+            if box_gap_nb(px, py, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]) > step:
+                continue
+            ax, ay = segs[k, 0], segs[k, 1]
+            dx, dy = segs[k, 2] - ax, segs[k, 3] - ay
+            L2 = max(dx * dx + dy * dy, 1e-18)
+            t = min(max(((px - ax) * dx + (py - ay) * dy) / L2, 0.0), 1.0)
+            if not math.hypot(ax + t * dx - px, ay + t * dy - py) > step:
+                free = False
+                break
+        if free:
+            for k in range(circs.shape[0]):
+                if not math.hypot(px - circs[k, 0], py - circs[k, 1]) - circs[k, 2] > step:
+                    free = False
+                    break
+        if free:
+            for q in range(off.shape[0] - 1):
+                if _inside_nb(px, py, verts[off[q]:off[q + 1]]):
+                    free = False
+                    break
+        if free:
+            run += 1
+            best = max(best, run)
+        else:
+            run = 0
+    return best
+
+
 def map_vertices(segs: np.ndarray, tol: float = 1e-6, max_dirs: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The vertices of a map of segments and the surface directions leaving each (compiled).
 

@@ -71,7 +71,7 @@ from corridornav.sim import (
     simulate_batch,
     simulate_ideal,
 )
-from corridornav.sim.geometry import points_surface_distance
+from corridornav.sim.geometry import points_surface_distance, widest_free_run
 from corridornav.sim.runner import deployed_controller
 
 from .executor import executor_for
@@ -422,6 +422,14 @@ def _normal(ref: np.ndarray, p: np.ndarray) -> np.ndarray:
 def _widest_gap(sc: Scenario | _Surfaces, centre: np.ndarray, normal: np.ndarray, half_span: float,
                 step: float = 0.01) -> float:
     """Longest free run (m) of a robot-centre-free line across the map through ``centre``."""
+    s = np.arange(-half_span, half_span + step, step)
+    # one compiled pass (the same points and tests as _widest_gap_reference)
+    return widest_free_run(centre, normal, s, step, sc.segments, sc.circles, sc.polygons) * step
+
+
+def _widest_gap_reference(sc: Scenario | _Surfaces, centre: np.ndarray, normal: np.ndarray, half_span: float,
+                          step: float = 0.01) -> float:
+    """:func:`_widest_gap` in numpy (its oracle)."""
     s = np.arange(-half_span, half_span + step, step)
     pts = centre[None, :] + s[:, None] * normal[None, :]
     free = _surface_distance(_near(sc, pts, step), pts) > step

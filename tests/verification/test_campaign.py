@@ -210,8 +210,9 @@ def test_layouts_per_map_follow_variants_and_obstacle_free_maps_have_one():
 
 
 def test_widest_gap_equals_the_full_scan():
-    """_widest_gap tests each line against the surfaces near it only: the same answer as every surface, scanned."""
-    from corridornav.verification.campaign import _widest_gap
+    """_widest_gap (compiled) tests each line against the surfaces near it only: the same answer as every surface,
+    scanned, and as its numpy reference."""
+    from corridornav.verification.campaign import _widest_gap, _widest_gap_reference
 
     def full(sc, centre, normal, half_span, step=0.01):
         s = np.arange(-half_span, half_span + step, step)
@@ -231,4 +232,4 @@ def test_widest_gap_equals_the_full_scan():
             a = rng.uniform(0.0, math.pi)
             n = np.array([math.cos(a), math.sin(a)])
             h = rng.uniform(0.3, 3.0)
-            assert _widest_gap(sc, c, n, h) == full(sc, c, n, h)
+            assert _widest_gap(sc, c, n, h) == _widest_gap_reference(sc, c, n, h) == full(sc, c, n, h)
