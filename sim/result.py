@@ -182,26 +182,34 @@ def compute_metrics(t: np.ndarray, pose: np.ndarray, state: np.ndarray, u: np.nd
 
 def compute_metrics_batch(t: np.ndarray, pose: np.ndarray, state: np.ndarray, u: np.ndarray, omega: np.ndarray,
                           clearance: np.ndarray, track_width: float, collided: np.ndarray,
-                          goal_time: Sequence[float | None], ranges: np.ndarray, fresh: np.ndarray,
-                          range_max: float) -> list[RunMetrics]:
+                          goal_time: Sequence[float | None], ranges: np.ndarray | None, fresh: np.ndarray | None,
+                          range_max: float, echo_counts: tuple[np.ndarray, np.ndarray] | None = None) -> list[RunMetrics]:
     """:func:`compute_metrics` of ``G`` runs of equal length ``L`` at once (the arrays with a leading axis G).
 
     Shapes: ``t`` (L,), ``pose`` (G, L, 3), ``state`` (G, L, 2), ``u``, ``omega``, ``clearance`` (G, L), ``ranges``,
     ``fresh`` (G, L, n_sonar), ``collided`` (G,), ``goal_time`` G entries. Every reduction runs along one run's own
     rows, so each run's metrics are bit for bit those of :func:`compute_metrics` on its rows (a test checks it).
+    ``echo_counts``, optional: each run's number of fresh readings and of fresh readings without an echo, (G,) ints,
+    counted by the caller (then ``ranges`` and ``fresh`` may be None).
     """
     G, L = np.shape(u)
     if L == 0:
+        rg = ranges if ranges is not None else np.zeros((G, 0, 1))
+        fr = fresh if fresh is not None else np.zeros((G, 0, 1), dtype=bool)
         return [compute_metrics(t, pose[g], state[g], u[g], omega[g], clearance[g], track_width, bool(collided[g]),
-                                goal_time[g], ranges[g], fresh[g], range_max) for g in range(G)]
+                                goal_time[g], rg[g], fr[g], range_max) for g in range(G)]
     x, ph = state[:, :, 0], state[:, :, 1]
     inside = (np.abs(x) <= SETTLE_BAND[0]) & (np.abs(ph) <= SETTLE_BAND[1])
     outside = ~inside
     any_out = outside.any(axis=1)
     last_out = L - 1 - np.argmax(outside[:, ::-1], axis=1)
     wheel = np.abs(u) + np.abs(omega) * track_width / 2
-    nf = fresh.sum(axis=1).sum(axis=1)
-    no_echo = (fresh & (ranges >= range_max)).sum(axis=1).sum(axis=1)
+    if echo_counts is not None:  # counted by the caller (integers: the same however they are summed)
+        nf, no_echo = echo_counts
+    else:
+        assert ranges is not None and fresh is not None, "compute_metrics_batch: ranges and fresh, or echo_counts"
+        nf = fresh.sum(axis=1).sum(axis=1)
+        no_echo = (fresh & (ranges >= range_max)).sum(axis=1).sum(axis=1)
     cols = {
         "min_clearance": np.min(clearance, axis=1), "max_abs_omega": np.max(np.abs(omega), axis=1),
         "max_wheel_speed": np.max(wheel, axis=1), "rms_lateral_error": np.sqrt(np.mean(x * x, axis=1)),

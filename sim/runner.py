@@ -642,10 +642,10 @@ class _Loop:
         if not self.any_fault:
             return readings
         on = np.flatnonzero((self._f_start <= t_fire) & (t_fire < self._f_stop))
-        if on.size:
-            hit = np.zeros(readings.shape, dtype=bool)
-            np.logical_or.at(hit, self._f_robot[on], self._f_mask[on][:, trans])
-            readings[hit] = self.inp.robot.sonar.range_max
+        if on.size:  # a few faults at a time: each blanks its transducers of its robot
+            rmax = self.inp.robot.sonar.range_max
+            for j in on.tolist():
+                readings[self._f_robot[j], self._f_mask[j, trans]] = rmax
         return readings
 
     def start(self) -> None:
@@ -825,15 +825,20 @@ def _sonar_invalid_batch(ranges: np.ndarray, t: np.ndarray, length: np.ndarray, 
     rows): the pairs' no-echo flags for the whole batch at once, the intervals only for the robots that have one."""
     rmax = robot.sonar.range_max
     pairs = robot.sonar.side_pairs()
-    out: list[list[Event]] = [[] for _ in range(ranges.shape[0])]
-    valid = np.arange(ranges.shape[1])[None, :] < np.asarray(length)[:, None]
+    n, rows = ranges.shape[0], ranges.shape[1]
+    out: list[list[Event]] = [[] for _ in range(n)]
+    valid = np.arange(rows)[None, :] < np.asarray(length)[:, None]
     for side, (a, b) in pairs.items():
         lost = (ranges[:, :, a] >= rmax) & (ranges[:, :, b] >= rmax) & valid
-        for i in np.flatnonzero(lost.any(axis=1)):
-            L = int(length[i])
-            for t0, t1 in _intervals(lost[i, :L], t[:L], dt):
-                out[i].append(Event(t=t0, kind="sonar-invalid", detail=f"no echo on the {side} pair S{a}/S{b} until "
-                                    f"t = {t1:.1f} s", side=side, until=t1))
+        # every interval of every robot at once: the rises and falls of the flags padded with False at both ends
+        # (robot by robot, then in time: the order of _intervals)
+        edge = np.diff(np.pad(lost, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+        ri, starts = np.nonzero(edge == 1)
+        _, ends = np.nonzero(edge == -1)
+        for i, s0, e in zip(ri.tolist(), starts.tolist(), ends.tolist(), strict=True):
+            t0, t1 = float(t[s0]), float(t[e - 1] + dt)
+            out[i].append(Event(t=t0, kind="sonar-invalid", detail=f"no echo on the {side} pair S{a}/S{b} until "
+                                f"t = {t1:.1f} s", side=side, until=t1))
     return out  # per robot by side, then by time: the order of _sonar_invalid_events
 
 
@@ -844,12 +849,20 @@ def _batch_metrics(arrays: dict[str, np.ndarray], t: np.ndarray, loop: _Loop, ro
     bit those of its single run (``tests/sim/test_runner.py`` checks it).
     """
     out: list[RunMetrics | None] = [None] * len(loop.length)
+    # the echo counts over each robot's own rows, from the time-major recordings in one pass (integers: the same sums
+    # as compute_metrics' over the robot's rows, without gathering its readings)
+    rows_all = len(t)
+    valid = np.arange(rows_all)[:, None] < loop.length[None, :]
+    fresh = loop.trace.fresh[:rows_all] & valid[:, :, None]
+    n_fresh = fresh.sum(axis=2).sum(axis=0)
+    n_none = (fresh & (loop.trace.ranges[:rows_all] >= robot.sonar.range_max)).sum(axis=2).sum(axis=0)
     for L, idx in _by_length(loop.length):
-        rows = {k: arrays[k][idx, :L] for k in ("pose", "state", "u", "omega", "clearance", "ranges", "fresh")}
+        rows = {k: arrays[k][idx, :L] for k in ("pose", "state", "u", "omega", "clearance")}
         goal = [loop.goal_time[i] for i in idx]
         for j, m in enumerate(compute_metrics_batch(t[:L], rows["pose"], rows["state"], rows["u"], rows["omega"],
                                                     rows["clearance"], robot.track_width, loop.collided[idx], goal,
-                                                    rows["ranges"], rows["fresh"], robot.sonar.range_max)):
+                                                    None, None, robot.sonar.range_max,
+                                                    echo_counts=(n_fresh[idx], n_none[idx]))):
             out[int(idx[j])] = m
     return [m for m in out if m is not None]
 

@@ -409,3 +409,16 @@ def info_arrays(x_tilde, phi, used, rejected, relocalised):  # pragma: no cover 
         masks[1, i] = rejected[i, 0] or rejected[i, 1]
         masks[2, i] = relocalised[i, 0] or relocalised[i, 1]
     return z, masks
+
+
+@njit(cache=True, nogil=True)
+def nees_2x2(true_state, x, Y):  # pragma: no cover - compiled
+    """The normalised estimation error squared ``e^T Y e``, ``e = true_state - x`` (N, 2), ``Y`` (N, 2, 2) the
+    information matrix (the inverse covariance), shape (N,): the closed form of ``einsum("ni,nij,nj->n", e, Y, e)``."""
+    n = x.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        e0 = true_state[i, 0] - x[i, 0]
+        e1 = true_state[i, 1] - x[i, 1]
+        out[i] = e0 * (Y[i, 0, 0] * e0 + Y[i, 0, 1] * e1) + e1 * (Y[i, 1, 0] * e0 + Y[i, 1, 1] * e1)
+    return out

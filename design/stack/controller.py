@@ -25,7 +25,7 @@ from corridornav.analysis.gains import GainSet
 from corridornav.analysis.law import commands
 
 from ..robot import RobotProfile
-from ._kernels import avoidance_inputs, command_glue, info_arrays, law_commands
+from ._kernels import avoidance_inputs, command_glue, info_arrays, law_commands, nees_2x2
 from .avoidance import Avoidance, AvoidanceSettings
 from .estimator import ESTIMATORS, Estimate, Estimator, EstimatorSettings, settings_from_kwargs
 from .fuzzy import FuzzyCovariance
@@ -299,10 +299,14 @@ class Controller:
             "weight_sonar": est.weight_sonar, "u_command": u_c, "omega_command": w_c, **av,
         }
         if obs.true_state is not None:
-            e = np.asarray(obs.true_state, dtype=float) - est.x
+            ts = np.asarray(obs.true_state, dtype=float)
             # the filter's information matrix is P^-1 (eq. 22); the held "sonar" estimate has no filter behind it
             Y = self.filter.Y if self.estimator != "sonar" else np.linalg.inv(est.P)
-            info["nees"] = np.einsum("ni,nij,nj->n", e, Y, e)
+            if compiled and ts.shape == (self.n, 2) and Y.dtype == np.float64 and Y.shape == (self.n, 2, 2):
+                info["nees"] = nees_2x2(ts, est.x, Y)
+            else:  # the kernel's closed form, operation by operation
+                e0, e1 = ts[:, 0] - est.x[:, 0], ts[:, 1] - est.x[:, 1]
+                info["nees"] = e0 * (Y[:, 0, 0] * e0 + Y[:, 0, 1] * e1) + e1 * (Y[:, 1, 0] * e0 + Y[:, 1, 1] * e1)
         return info
 
 
