@@ -16,8 +16,9 @@ executors' work independently of other load. Printed:
 * peak resident memory (``resource.getrusage(...).ru_maxrss``) of this process and of each worker;
 * the records of the executors compared (they must be identical: a run depends on its seed only);
 * the extrapolation to ``--target-runs`` at the measured rate, against the issue's target (30,000 runs in
-  <= 2 min, < 2 GB); with ``--runs 30000`` the figure is measured, not extrapolated. The extrapolation is linear in the run count (the chunks are independent and of fixed size);
-  the memory estimate adds the records (measured bytes per record) to the measured peak.
+  <= 2 min, < 2 GB); with ``--runs 30000`` the figure is measured, not extrapolated. The extrapolation is linear
+  in the run count (the chunks are independent and of fixed size); the memory estimate adds the records (measured
+  bytes per record) to the measured peak.
 """
 
 from __future__ import annotations
