@@ -602,6 +602,8 @@ class _Loop:
         self.sonar = SonarModel(robot.sonar, inp.options.sonar, self.dt, int(inp.options.n_sub))
         self.odo = Odometry(robot, n, enabled=inp.options.odometry_errors)
         self.segs, self.circs, self.lay = _stacked_geometry(inp)
+        #: the vertex tables of the physical sonar model, once per batch (the map does not change in a run)
+        self.tables = self.sonar.vertices(self.segs) if inp.options.sonar.physical else None
         #: each layout's own surfaces and their labels (the collision event names the surface of the robot's layout)
         self.surfaces = [(np.ascontiguousarray(sc.segments), np.ascontiguousarray(sc.circles), sc.surface_labels())
                          for sc in inp.layouts]
@@ -655,7 +657,7 @@ class _Loop:
             warm_n, warm_u, warm_e = self.noise.ring(ns)
             allt = np.arange(ns)
             pf = np.ascontiguousarray(np.repeat(self.plant[:, None, :3], ns, axis=1))
-            true = self.sonar.true_ranges(pf, allt, self.segs, self.circs, warm_e, self.lay)
+            true = self.sonar.true_ranges(pf, allt, self.segs, self.circs, warm_e, self.lay, self.tables)
             self.held = self._faulted(self.sonar.readings(true, warm_n, warm_u), allt, 0.0)
             self.fresh[:] = True
         self.ctrl.reset(self.n, self.tracker.update(self.plant[:, :3]).copy())
@@ -766,13 +768,14 @@ class _Loop:
         f0 = 4 + self.noise.f_max
         if live is None:
             ue = ud[:, f0:f0 + F] if self.noise.physical else None
-            true = self.sonar.true_ranges(pf, trans, self.segs, self.circs, ue, self.lay)
+            true = self.sonar.true_ranges(pf, trans, self.segs, self.circs, ue, self.lay, self.tables)
             rd_all = self._faulted(self.sonar.readings(true, nd[:, 2:2 + F], ud[:, 4:4 + F]), trans, tk)
             self.held[:, trans] = rd_all
             self.fresh[:, trans] = True
             return
         ue = np.ascontiguousarray(ud[live, f0:f0 + F]) if self.noise.physical else None
-        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue, self._lay(live))
+        true = self.sonar.true_ranges(np.ascontiguousarray(pf[live]), trans, self.segs, self.circs, ue, self._lay(live),
+                                      self.tables)
         rd_all = np.zeros((self.n, F))
         rd_all[live] = self.sonar.readings(true, nd[live, 2:2 + F], ud[live, 4:4 + F])
         rd_all = self._faulted(rd_all, trans, tk)

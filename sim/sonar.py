@@ -218,7 +218,8 @@ class SonarModel:
         return self._stacked[1]
 
     def true_ranges(self, poses: np.ndarray, transducers: np.ndarray, segs: np.ndarray, circs: np.ndarray,
-                    edge_uniform: np.ndarray | None = None, lay: np.ndarray | None = None) -> np.ndarray:
+                    edge_uniform: np.ndarray | None = None, lay: np.ndarray | None = None,
+                    tables: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Echo range before noise, shape (N, F); ``inf`` for no echo.
 
         Parameters
@@ -234,6 +235,8 @@ class SonarModel:
         lay : ndarray of int64, shape (N,), optional
             Stacked layouts: the layout of each robot (C-contiguous int64 with values in ``0..L-1``, as the
             runner builds it; the compiled kernels index with it unchecked).
+        tables : (verts, angles, count), optional
+            :meth:`vertices` of ``segs``, when the caller has them (the runner, once per batch); default: looked up.
         """
         if (lay is not None or getattr(segs, "ndim", 2) != 2) and \
                 ((lay is None) != (np.ndim(segs) == 2) or np.ndim(circs) != 3):
@@ -247,7 +250,7 @@ class SonarModel:
         if not self.options.physical:
             return _kernels.sonar_ranges(poses, tr, self.offsets, segs, circs, float(self.ring.range_max), self.cos_valid,
                                          bool(self.options.multipath), lay)
-        verts, vang, vcnt = self.vertices(segs)
+        verts, vang, vcnt = self.vertices(segs) if tables is None else tables
         u = np.zeros(poses.shape[:2]) if edge_uniform is None else np.ascontiguousarray(edge_uniform, dtype=float)
         if u.shape != poses.shape[:2]:
             raise ConfigError(f"SonarModel.true_ranges.edge_uniform: expected shape {poses.shape[:2]}, got {u.shape}")
