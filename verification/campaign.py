@@ -73,6 +73,7 @@ from corridornav.sim import (
 )
 from corridornav.sim.geometry import points_surface_distance, widest_free_run
 from corridornav.sim.runner import deployed_controller
+from corridornav.sim.world import _segments_of_chain
 
 from .executor import executor_for
 from .safety import clopper_pearson_upper
@@ -508,13 +509,17 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
             i = len(sc.circles) + j
             cen = np.mean(p, axis=0)
             polys.append(cen + shifts[i] + (p - cen) * factors[i])
-        cand = replace(sc, name=f"{sc.name}~{label}", circles=circles, polygons=tuple(polys))
-        surf = _Surfaces(segments=cand.segments, circles=cand.circles, polygons=cand.polygons)  # the segments once
+        # the candidate's surfaces as the Scenario would hold them (Scenario.segments: walls, then each polygon's
+        # edges), tested before the Scenario is built (only the accepted draw is)
+        surf = _Surfaces(segments=np.ascontiguousarray(np.vstack([sc.walls] + [_segments_of_chain(p, closed=True)
+                                                                            for p in polys])),
+                         circles=circles, polygons=tuple(polys))
         if _surface_distance(surf, sc.start[None, :2])[0] < keepout:
             continue  # (the gap test draws nothing: skipping it leaves the next draw as it was)
-        gaps_ok = all(_widest_gap(surf, c, _normal(ref, c), span) >= need for c in _obstacle_centres(cand))
+        centres = [c[:2].copy() for c in circles] + [np.mean(p, axis=0) for p in polys]  # _obstacle_centres
+        gaps_ok = all(_widest_gap(surf, c, _normal(ref, c), span) >= need for c in centres)
         if gaps_ok:
-            return cand
+            return replace(sc, name=f"{sc.name}~{label}", circles=circles, polygons=tuple(polys))
     return sc
 
 
