@@ -457,6 +457,30 @@ def _widest_free_run_nb(cx, cy, nx, ny, s, step, segs, circs, verts, off):  # pr
     return best
 
 
+def polygon_table(polygons: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The polygons' vertices stacked (V, 2) and each polygon's offset into them (P + 1,): the compiled tests' form."""
+    polys = [np.asarray(q, dtype=float).reshape(-1, 2) for q in polygons]
+    verts = np.ascontiguousarray(np.vstack(polys)) if polys else np.zeros((0, 2))
+    return verts, np.concatenate([[0], np.cumsum([len(q) for q in polys])]).astype(np.int64)
+
+
+@njit(cache=True, nogil=True)
+def layout_passes_nb(start, keepout, segs, circs, verts, off, centres, normals, s, step, need):  # pragma: no cover
+    """A drawn obstacle layout's checks in one compiled call (``verification/campaign.py``'s ``vary_obstacles``):
+    the start ``start`` (1, 2) at least ``keepout`` from every surface, then through each obstacle centre (K, 2)
+    across the map along its normal (K, 2) a free run of at least ``need`` m (:func:`_widest_free_run_nb` over the
+    offsets ``s`` times ``step``), the centres in order and stopping at the first that fails. 0: the start is too
+    near; 1: a gap is too narrow; 2: the layout passes."""
+    if _points_surface_distance_nb(start, segs, circs, verts, off)[0] < keepout:
+        return 0
+    for k in range(centres.shape[0]):
+        best = _widest_free_run_nb(centres[k, 0], centres[k, 1], normals[k, 0], normals[k, 1], s, step, segs, circs,
+                                   verts, off)
+        if not best * step >= need:
+            return 1
+    return 2
+
+
 def map_vertices(segs: np.ndarray, tol: float = 1e-6, max_dirs: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The vertices of a map of segments and the surface directions leaving each (compiled).
 

@@ -71,7 +71,7 @@ from corridornav.sim import (
     simulate_batch,
     simulate_ideal,
 )
-from corridornav.sim.geometry import points_surface_distance, widest_free_run
+from corridornav.sim.geometry import layout_passes_nb, points_surface_distance, polygon_table, widest_free_run
 from corridornav.sim.runner import deployed_controller
 from corridornav.sim.world import _segments_of_chain
 
@@ -420,8 +420,12 @@ def _normal(ref: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.array([-d[1], d[0]])
 
 
+#: The spacing of :func:`_widest_gap`'s points, m.
+_GAP_STEP = 0.01
+
+
 def _widest_gap(sc: Scenario | _Surfaces, centre: np.ndarray, normal: np.ndarray, half_span: float,
-                step: float = 0.01) -> float:
+                step: float = _GAP_STEP) -> float:
     """Longest free run (m) of a robot-centre-free line across the map through ``centre``."""
     s = np.arange(-half_span, half_span + step, step)
     # one compiled pass (the same points and tests as _widest_gap_reference)
@@ -494,6 +498,9 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
     # what does not change from one draw to the next: the reference's direction at each obstacle, the start's clearance
     dirs = [_direction(ref, c) for c in _obstacle_centres(sc)]
     keepout = min(bounds.start_keepout, _surface_distance(sc, sc.start[None, :2])[0])
+    start = np.ascontiguousarray(sc.start[None, :2], dtype=float)
+    step = _GAP_STEP
+    line = np.arange(-span, span + step, step)  # _widest_gap's points along each line, offsets from the centre
     for _ in range(attempts):
         shifts, factors = [], []
         for d in dirs:
@@ -510,16 +517,17 @@ def vary_obstacles(sc: Scenario, rng: np.random.Generator, bounds: ObstacleBound
             cen = np.mean(p, axis=0)
             polys.append(cen + shifts[i] + (p - cen) * factors[i])
         # the candidate's surfaces as the Scenario would hold them (Scenario.segments: walls, then each polygon's
-        # edges), tested before the Scenario is built (only the accepted draw is)
-        surf = _Surfaces(segments=np.ascontiguousarray(np.vstack([sc.walls] + [_segments_of_chain(p, closed=True)
-                                                                            for p in polys])),
-                         circles=circles, polygons=tuple(polys))
-        if _surface_distance(surf, sc.start[None, :2])[0] < keepout:
-            continue  # (the gap test draws nothing: skipping it leaves the next draw as it was)
-        centres = [c[:2].copy() for c in circles] + [np.mean(p, axis=0) for p in polys]  # _obstacle_centres
-        gaps_ok = all(_widest_gap(surf, c, _normal(ref, c), span) >= need for c in centres)
-        if gaps_ok:
+        # edges), tested before the Scenario is built (only the accepted draw is): the start's keep-out, then the gap
+        # through each obstacle (_obstacle_centres' order, _widest_gap's test) in one compiled call
+        segs = np.ascontiguousarray(np.vstack([sc.walls] + [_segments_of_chain(p, closed=True) for p in polys]))
+        centres = [c[:2].copy() for c in circles] + [np.mean(p, axis=0) for p in polys]
+        verts, off = polygon_table(polys)
+        verdict = layout_passes_nb(start, keepout, segs, np.ascontiguousarray(circles), verts, off,
+                                   np.ascontiguousarray(centres, dtype=float),
+                                   np.ascontiguousarray([_normal(ref, c) for c in centres], dtype=float), line, step, need)
+        if verdict == 2:
             return replace(sc, name=f"{sc.name}~{label}", circles=circles, polygons=tuple(polys))
+        # (the checks draw nothing: a rejected draw leaves the next as it was)
     return sc
 
 
