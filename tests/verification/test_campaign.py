@@ -233,3 +233,49 @@ def test_widest_gap_equals_the_full_scan():
             n = np.array([math.cos(a), math.sin(a)])
             h = rng.uniform(0.3, 3.0)
             assert _widest_gap(sc, c, n, h) == _widest_gap_reference(sc, c, n, h) == full(sc, c, n, h)
+
+
+def test_a_drawn_layouts_compiled_checks_equal_the_reference():
+    """vary_obstacles' one compiled call (keep-out, then each obstacle's gap, stopping at the first that fails) gives
+    the verdict of _surface_distance_reference and _widest_gap_reference on random candidate layouts, all three
+    verdicts included."""
+    from corridornav.sim.geometry import layout_passes_nb, polygon_table
+    from corridornav.sim.world import _segments_of_chain
+    from corridornav.verification.campaign import (
+        _GAP_STEP,
+        _normal,
+        _obstacle_centres,
+        _surface_distance_reference,
+        _widest_gap_reference,
+    )
+
+    rng = np.random.default_rng(7)
+    seen = set()
+    for name in ("cluttered", "paper-corridor"):
+        base = load_scenario(name)
+        ref = np.asarray(base.reference, dtype=float)
+        span = base.width * 1.5
+        line = np.arange(-span, span + _GAP_STEP, _GAP_STEP)
+        for _ in range(40):
+            circles = base.circles.copy()
+            circles[:, :2] += rng.uniform(-0.3, 0.3, circles[:, :2].shape)
+            circles[:, 2] *= rng.uniform(0.5, 2.5, len(circles))
+            polys = tuple(p + rng.uniform(-0.3, 0.3, 2) for p in base.polygons)
+            cand = replace(base, circles=circles, polygons=polys)
+            keepout, need = rng.uniform(0.2, 0.9), rng.uniform(0.3, 1.6)
+            centres = _obstacle_centres(cand)
+            verts, off = polygon_table(cand.polygons)
+            got = layout_passes_nb(np.ascontiguousarray(base.start[None, :2]), keepout, cand.segments,
+                                   np.ascontiguousarray(cand.circles), verts, off, np.array(centres),
+                                   np.array([_normal(ref, c) for c in centres]), line, _GAP_STEP, need)
+            if _surface_distance_reference(cand, base.start[None, :2])[0] < keepout:
+                want = 0
+            elif not all(_widest_gap_reference(cand, c, _normal(ref, c), span) >= need for c in centres):
+                want = 1
+            else:
+                want = 2
+            assert got == want
+            seen.add(want)
+            assert np.array_equal(cand.segments, np.vstack([base.walls] + [_segments_of_chain(p, closed=True)
+                                                                            for p in cand.polygons]))
+    assert seen == {0, 1, 2}
