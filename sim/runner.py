@@ -281,6 +281,8 @@ def worker_thread(cancel: threading.Event) -> Iterator[None]:
             yield
     finally:
         _THREAD.cancel = before
+
+
 #: Control periods scanned to find the most transducers the firing schedule fires in one period
 #: (the ARCOS schedules of the built-in robots repeat within a few periods).
 _SCHEDULE_SCAN = 64
