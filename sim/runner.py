@@ -251,6 +251,9 @@ def _as_list(value: Any, n: int, kind: type, where: str) -> list[Any]:
     raise ConfigError(f"{where}: expected a {kind.__name__} or a list of them, got {type(value).__name__}")
 
 
+#: ``np.count_nonzero``: the per-period tests of small bool arrays (``arr.any()`` costs three times as much there).
+_count = np.count_nonzero
+
 #: Control periods of random numbers drawn from each robot's stream at once (a speed trade-off only:
 #: the numbers a robot receives do not depend on it being a multiple of anything).
 _RNG_CHUNK = 64
@@ -689,12 +692,12 @@ class _Loop:
 
     def _stops(self, k: int, tk: float, xs: np.ndarray, u: np.ndarray, w: np.ndarray) -> None:
         """End the runs that stop in row ``k``: a collision last period, a non-finite command, the goal, the end."""
-        if self.pending.any():
+        if _count(self.pending):
             self._finish(self.pending, k, "collision")
             self.pending[:] = False
         finite = np.isfinite(u) & np.isfinite(w)
-        bad = None if finite.all() else self.alive & ~finite
-        if bad is not None and bad.any():
+        bad = None if _count(finite) == finite.size else self.alive & ~finite
+        if bad is not None and _count(bad):
             for i in np.flatnonzero(bad):
                 self.events[i].append(Event(t=tk, kind="diverged", detail=f"the controller returned a non-finite "
                                             f"command (u = {u[i]!r}, omega = {w[i]!r}) at x_tilde = {xs[i, 0]:.4g} m, "
@@ -703,7 +706,7 @@ class _Loop:
         sc = self.inp.scenario
         if sc.goal is not None and self.inp.options.stop_at_goal:
             reached = _kernels.within(self.plant, float(sc.goal[0]), float(sc.goal[1]), float(sc.goal_radius), self.alive)
-            if reached.any():
+            if _count(reached):
                 for i in np.flatnonzero(reached):
                     self.goal_time[i] = tk
                     self.events[i].append(Event(t=tk, kind="goal", detail=f"within {sc.goal_radius:g} m of the goal"))
@@ -754,9 +757,9 @@ class _Loop:
             self._fire(trans, tk, pf, nd, ud, None if all_live else np.flatnonzero(self.moving | self.hit))
         if not all_live:
             stopped = ~self.moving & ~self.hit & (self.length == k + 1)
-            if stopped.any():
+            if _count(stopped):
                 self.trace.clearance[k, stopped] = self._clearance(stopped)
-        if self.hit.any():
+        if _count(self.hit):
             for i in np.flatnonzero(self.hit):
                 self.events[i].append(self._collision_event(int(i), tk + self.dt))
             self.collided |= self.hit
@@ -803,11 +806,11 @@ class _Loop:
             xs = self.tracker.update(self.plant[:, :3])
             u, w, sat, se = self._command(tk, xs)
             self._stops(k, tk, xs, u, w)
-            if not self.moving.all():
+            if _count(self.moving) < self.n:
                 u = np.where(self.moving, u, 0.0)
                 w = np.where(self.moving, w, 0.0)
             self._record(k, xs, u, w, sat, se)
-            if not self.alive.any():
+            if not _count(self.alive):
                 self.trace.clearance[k] = self._clearance(slice(None))
                 return k + 1
             self._advance(k, tk, u, w)
