@@ -60,6 +60,17 @@ def test_failing_runs_are_written_with_their_traces(tmp_path, capsys):
     assert set(manifest) >= {"claim.json", "failures.json", f"failures/run-{first['index']:06d}.npz"}
 
 
+def test_threads_give_the_same_campaign(capsys):
+    """``--threads 1`` (one chunk after the other) and ``--threads 2``: the same claim and campaign, and the executor
+    line says which ran."""
+    out = {}
+    for t in ("1", "2"):
+        main(["campaign", *SHORT, "--chunk", "1", "--threads", t, "--json"])
+        out[t] = json.loads(capsys.readouterr().out)
+    assert out["1"]["executor"] == "in-process (1 thread)" and out["2"]["executor"] == "in-process (2 threads)"
+    assert out["1"]["claim"] == out["2"]["claim"] and out["1"]["campaign"] == out["2"]["campaign"]
+
+
 def test_interrupt_writes_the_partial_result(tmp_path, capsys, monkeypatch):
     real = _cli_campaign._progress
 
@@ -91,6 +102,7 @@ def test_interrupt_writes_the_partial_result(tmp_path, capsys, monkeypatch):
     (["--maps", "paper-corridor,atlantis"], r"--maps: unknown map 'atlantis'; expected built-in scenarios"),
     (["--runs", "0"], r"campaign --runs: expected an integer of at least 1"),
     (["--chunk", "-3"], r"campaign --chunk: expected an integer of at least 1"),
+    (["--threads", "0"], r"campaign --threads: expected an integer of at least 1"),
     (["--variants", "0"], r"campaign --variants: expected an integer of at least 1"),
     (["--scheduler", "localhost:8786"], r"--scheduler: expected a Dask scheduler address tcp://HOST:PORT"),
     (["--scheduler", "tcp://127.0.0.1:70000"], r"--scheduler: expected a Dask scheduler address"),
