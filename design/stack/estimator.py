@@ -52,11 +52,17 @@ BRANCHES = ("right", "left", "straight")
 BACKENDS = ("compiled", "reference")
 
 
-def _estimator_kernels() -> Any:
-    """The compiled period (imported on first use: numba loads only when an estimator runs compiled)."""
-    from . import _estimator_kernels as k
+_KERNELS: list[Any] = []
 
-    return k
+
+def _estimator_kernels() -> Any:
+    """The compiled period (imported on first use: numba loads only when an estimator runs compiled; kept, since an
+    import statement costs microseconds every period)."""
+    if not _KERNELS:
+        from . import _estimator_kernels as k
+
+        _KERNELS.append(k)
+    return _KERNELS[0]
 
 
 def _positive(value: Any, where: str, unit: str) -> float:
