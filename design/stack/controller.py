@@ -129,6 +129,11 @@ class Controller:
         self.record = bool(record)
         self.history: list[dict[str, Any]] = []
         self.n = 0
+        #: The compiled period in three calls (:mod:`._period_kernels`): the compiled backend (the estimator's and the
+        #: avoidance's) with the avoidance on and a filter behind the estimate (not the held "sonar" estimate). Else, or for input it does not take, the
+        #: kernels one by one (:meth:`_step_fused` returns None).
+        self._fused = (self.backend == "compiled" and self.avoid.backend == "compiled" and self.use_avoidance
+                       and self.estimator != "sonar")
 
     # ------------------------------------------------------------------ state
     @property
@@ -190,6 +195,10 @@ class Controller:
         """
         if self.state_source == "true" and self.n and obs.true_state is None:
             raise ValueError("Observation.true_state: expected an array of shape (N, 2) for state_source='true', got None")
+        if self._fused:
+            cmd = self._step_fused(obs)
+            if cmd is not None:
+                return cmd
         t_prev = self.estimator_obj._t
         est = self.estimator_obj.step(obs)
         dt = self.robot.dt if t_prev is None else float(obs.t) - t_prev
@@ -204,6 +213,71 @@ class Controller:
             w_c = w + av["omega_p"]
             u_s, w_s, sat = saturate(u_c, w_c, self.robot)  # the robot's limits, last
         info = self._info(est, x_use, av, u_c, w_c, obs, compiled)
+        if self.record:
+            self.history.append({"t": float(obs.t), "u": u_s.copy(), "omega": w_s.copy(), "saturated": sat.copy(), **info})
+        return Command(u=u_s, omega=w_s, saturated=sat, info=info)
+
+    def _step_fused(self, obs: Observation) -> Command | None:
+        """:meth:`step` in three compiled calls (:mod:`._period_kernels`): the same kernels on the same arrays in the
+        same order, so the same numbers; None for input the common case does not cover (:meth:`step` then runs the
+        kernels one by one, and names what is wrong)."""
+        ts = obs.true_state
+        has_true = ts is not None
+        true_x = _EMPTY2
+        if has_true:
+            true_x = np.asarray(ts, dtype=float)
+            if true_x.shape != (self.n, 2):
+                return None
+            if not (true_x.flags.c_contiguous and true_x.flags.writeable):  # one compiled signature for every caller
+                true_x = true_x.copy()
+        est_obj, av, g, robot = self.estimator_obj, self.avoid, self.gains, self.robot
+        if av._scratch[2].shape[1] != self.n:
+            return None
+        inputs = est_obj.fused_inputs(obs)
+        if inputs is None:
+            return None
+        r, fresh, wheels, dt, tab = inputs
+        k = _period()
+        ic, c, idx, front_idx, front_x, front_cos, c1, c2 = est_obj._kernel_args
+        f = est_obj.filter
+        corridor = self.mode is Mode.CORRIDOR
+        av_c, av_ic, av_tab, nbi, nbb = av._kernel_args
+        sm, bm, sn, bn, pf, pb, push_x, push_y = av._scratch
+        (fo, bo, P, y, Y, y_pred, Y_pred, x_use, u, w, rows, bounds, av_fo, av_bo, n_push) = k.period_middle(
+            r, fresh, wheels, dt, tab, f.y, f.Y, est_obj._age, est_obj._interval, est_obj._held, est_obj._held_P,
+            est_obj._rejects, est_obj._locked, est_obj._await_new_wall, est_obj._turn, est_obj._width, est_obj._wide,
+            est_obj._follow, est_obj._lost, est_obj._gone_k, est_obj._broke_k, est_obj._ended_k, est_obj._open["left"],
+            est_obj._open["right"], ic, c, idx, front_idx, front_x, front_cos, c1, c2, *est_obj._kernel_ends, true_x,
+            self.state_source == "true", g.k1, g.k2, g.a1, g.a2, g.k, g.u_d, corridor, robot.track_width, av_c, av_ic,
+            av_tab, nbi, nbb, sm, bm, sn, bn, av.x_a, av.side, av._mx, av._my, av._mem, av._age, av._mlo, av._mhi, push_x,
+            push_y)
+        est = est_obj._compiled_estimate(fo, bo, P, y, Y, y_pred, Y_pred)
+        # the bearings of the remembered points that push: numpy's arctan2, as the reference (Avoidance._step_compiled)
+        push_b = np.arctan2(push_y[:n_push], push_x[:n_push]) if n_push else _EMPTY
+        st = av.settings
+        contact = st.contact_depth is not None and corridor
+        witness = av._witness(rows[3]) if contact else _NO_WITNESS
+        target = st.target_speed and st.policy == "free-space" and corridor
+        out, sat, z, masks, nees = k.period_end(
+            dt, math.exp(-g.K * dt / g.B), av_c, av_ic, av_tab, sm, bm, sn, bn, av.x_a, av.side, av._stuck,
+            av._committed, av._mx, av._my, av._mem, av._mlo, av._mhi, push_b, av_fo, av_bo, pf, pb,
+            bounds if corridor else _EMPTY2, corridor, witness, contact, rows, u, w, x_use, est_obj._turn, target,
+            g.u_d, g.k, robot.omega_max, robot.track_width / 2, robot.wheel_speed_max, fo, bo, true_x, has_true,
+            f.Y)
+        avd = {"psi": av_fo[0], "omega_p": av_fo[1], "x_a": av_fo[2], "f_t": av_fo[3], "f_r": av_fo[4],
+               "obstacle": av_bo[0], "remembered": av_bo[1], "gap_left": av_fo[5], "gap_right": av_fo[6],
+               "speed": av_fo[7], "swing_refused": av_bo[2]}
+        s = est.sonar
+        info: dict[str, Any] = {
+            "state_estimate": est.x, "covariance": est.P, "state_used": x_use, "sonar_state": z, "sonar_valid": s.valid,
+            "sonar_used": masks[0], "gate_rejected": masks[1], "relocalised": masks[2], "corner_switch": est.switched,
+            "turn": est.turn, "follow": est.follow, "wall_lost": est.wall_lost, "odometry_state": est.x_odo,
+            "d_left": s.d_left, "d_right": s.d_right, "diff": s.diff, "r1": est.r1, "r2": est.r2,
+            "weight_sonar": est.weight_sonar, "u_command": out[0], "omega_command": out[1], **avd,
+        }
+        if has_true:
+            info["nees"] = nees
+        u_s, w_s = out[2], out[3]
         if self.record:
             self.history.append({"t": float(obs.t), "u": u_s.copy(), "omega": w_s.copy(), "saturated": sat.copy(), **info})
         return Command(u=u_s, omega=w_s, saturated=sat, info=info)
@@ -308,6 +382,21 @@ class Controller:
                 e0, e1 = ts[:, 0] - est.x[:, 0], ts[:, 1] - est.x[:, 1]
                 info["nees"] = e0 * (Y[:, 0, 0] * e0 + Y[:, 0, 1] * e1) + e1 * (Y[:, 1, 0] * e0 + Y[:, 1, 1] * e1)
         return info
+
+
+_EMPTY = np.zeros(0)
+_EMPTY2 = np.zeros((0, 2))
+_NO_WITNESS = np.zeros((0, 0), dtype=bool)
+_PERIOD: list[Any] = []
+
+
+def _period() -> Any:
+    """The period in three compiled calls (imported on first use, then kept)."""
+    if not _PERIOD:
+        from . import _period_kernels as k
+
+        _PERIOD.append(k)
+    return _PERIOD[0]
 
 
 def _is_positive(v: Any) -> bool:

@@ -65,6 +65,18 @@ def _estimator_kernels() -> Any:
     return _KERNELS[0]
 
 
+_PERIOD: list[Any] = []
+
+
+def _period_kernels() -> Any:
+    """The controller's period in three compiled calls (imported on first use, then kept)."""
+    if not _PERIOD:
+        from . import _period_kernels as k
+
+        _PERIOD.append(k)
+    return _PERIOD[0]
+
+
 def _positive(value: Any, where: str, unit: str) -> float:
     try:
         v = float(value)
@@ -506,12 +518,46 @@ class Estimator:
             self._locked, self._await_new_wall, self._turn, self._width, self._wide, self._follow, self._lost,
             self._gone_k, self._broke_k, self._ended_k, self._open["left"], self._open["right"], ic, c, idx, front_idx,
             front_x, front_cos, c1, c2, *self._kernel_ends)
+        return self._compiled_estimate(fo, bo, P, y, Y, y_pred, Y_pred)
+
+    def _compiled_estimate(self, fo: np.ndarray, bo: np.ndarray, P: np.ndarray, y: np.ndarray, Y: np.ndarray,
+                           y_pred: np.ndarray, Y_pred: np.ndarray) -> Estimate:
+        """The filter's new state and the :class:`Estimate` from :func:`._estimator_kernels.estimator_step`'s outputs."""
+        f = self.filter
         f.y, f.Y, f.y_pred, f.Y_pred = y, Y, y_pred, Y_pred
         sonar = SonarState(d_left=fo[4], d_right=fo[5], diff=fo[6], phi=fo[7], x_tilde=fo[8], valid=bo[0:2].T,
                            side_valid={"left": bo[2], "right": bo[3]})
         return Estimate(x=fo[0:2].T, P=P, sonar=sonar, x_odo=fo[2:4].T, used=bo[4:6].T, rejected=bo[6:8].T,
                         relocalised=bo[8:10].T, switched=bo[10], turn=self._turn.copy(), follow=self._follow.copy(),
                         wall_lost=bo[11], r1=fo[9], r2=fo[10], weight_sonar=fo[11])
+
+    def fused_inputs(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray] | None:
+        """For the compiled period in three calls (:mod:`._period_kernels`): :meth:`check`'s checks of the common case
+        and eq. (18)'s arcsines, ``(ranges, fresh, wheel_speeds, dt, tab)``, with the time taken as :meth:`step` takes
+        it; None for anything else (then :meth:`step` runs and names what is wrong)."""
+        if self.backend != "compiled" or self.n == 0 or not isinstance(obs, Observation):
+            return None
+        r, fresh, w = obs.ranges, obs.fresh, obs.wheel_speeds
+        shape = (self.n, self.robot.sonar.n)
+        if not (type(r) is np.ndarray and type(fresh) is np.ndarray and type(w) is np.ndarray
+                and r.dtype == np.float64 and fresh.dtype == np.bool_ and w.dtype == np.float64
+                and r.shape == shape and fresh.shape == shape and w.shape == (self.n, 2)):
+            return None
+        try:
+            t = float(obs.t)
+        except (TypeError, ValueError):
+            return None
+        dt = self.robot.dt if self._t is None else t - self._t
+        if not (math.isfinite(t) and dt > 0):
+            return None
+        ts = obs.true_state
+        if ts is not None and np.shape(ts) != (self.n, 2):
+            return None
+        ok, sines = _period_kernels().period_begin(r, w, self._kernel_args[2], self._kernel_args[1])
+        if not ok:
+            return None
+        self._t = t
+        return r, fresh, w, dt, np.arcsin(sines)  # numpy's asin, as the reference computes it
 
     def _kernel_constants(self) -> tuple[np.ndarray, ...]:
         """The constant arguments of the compiled step (:data:`._estimator_kernels.FLOAT_CONSTANTS`, ...)."""

@@ -284,12 +284,21 @@ def test_compiled_period_equals_reference_over_whole_runs(pioneer, scenario, see
 
 
 @pytest.mark.parametrize("mode,d_wall,kw", [("corridor", None, {}), ("corridor", None, {"target_speed": False}),
-                                            ("wall-right", 0.5, {}), ("wall-left", 0.6, {"policy": "legacy"})])
+                                            ("corridor", None, {"contact_depth": 0.3}),
+                                            ("corridor", None, {"state_source": "true"}),
+                                            ("wall-right", 0.5, {}), ("wall-left", 0.6, {"policy": "legacy"}),
+                                            ("wall-left", 0.6, {"state_source": "true"})])
 def test_controller_period_equal_on_random_scenes(pioneer, mode, d_wall, kw):
-    """The deployed Controller on the random scenes, limits low enough to saturate: commands and every info field."""
+    """The deployed Controller on the random scenes, limits low enough to saturate: commands and every info field,
+    the numpy reference against the compiled period in three calls (``_period_kernels``) and against the compiled
+    kernels called one by one."""
     robot = dataclasses.replace(pioneer, omega_max=0.4, wheel_speed_max=0.35)
-    ctls = [Controller(GAINS, robot, mode, d_wall, backend=b, avoidance=AvoidanceSettings(**kw))
-            for b in ("reference", "compiled")]
+    ctl_kw = {k: v for k, v in kw.items() if k == "state_source"}
+    av_kw = {k: v for k, v in kw.items() if k != "state_source"}
+    ctls = [Controller(GAINS, robot, mode, d_wall, backend=b, avoidance=AvoidanceSettings(**av_kw), **ctl_kw)
+            for b in ("reference", "compiled", "compiled")]
+    assert not ctls[0]._fused and ctls[1]._fused
+    ctls[2]._fused = False  # the kernels one by one
     rng = np.random.default_rng(sum(map(ord, mode)) + len(kw))
     n = 32
     world = list(_obstacles(rng, n))
@@ -307,12 +316,13 @@ def test_controller_period_equal_on_random_scenes(pioneer, mode, d_wall, kw):
         state = np.clip(state + rng.normal(0.0, 0.02, (n, 2)), -0.5, 0.5)
         obs = Observation(t=0.1 * k, ranges=r, fresh=rng.random(r.shape) < 0.6,
                           wheel_speeds=rng.uniform(0.0, 0.4, (n, 2)), true_state=state.copy())
-        a, b = (ctl.step(obs) for ctl in ctls)
-        for name in ("u", "omega", "saturated"):
-            _same(getattr(a, name), getattr(b, name), f"period {k}: Command.{name}")
-        assert a.info.keys() == b.info.keys()
-        for key in a.info:
-            _same(a.info[key], b.info[key], f"period {k}: info[{key!r}]")
+        a, b, c = (ctl.step(obs) for ctl in ctls)
+        for other in (b, c):
+            for name in ("u", "omega", "saturated"):
+                _same(getattr(a, name), getattr(other, name), f"period {k}: Command.{name}")
+            assert a.info.keys() == other.info.keys()
+            for key in a.info:
+                _same(a.info[key], other.info[key], f"period {k}: info[{key!r}]")
         seen["saturated"] += int(a.saturated.sum())
         seen["psi"] += int((a.info["psi"] != 0).sum())
         seen["slowed"] += int((a.info["speed"] < 1).sum())
