@@ -130,8 +130,8 @@ class Controller:
         self.history: list[dict[str, Any]] = []
         self.n = 0
         #: The compiled period in three calls (:mod:`._period_kernels`): the compiled backend (the estimator's and the
-        #: avoidance's) with the avoidance on and a filter behind the estimate (not the held "sonar" estimate). Else, or for input it does not take, the
-        #: kernels one by one (:meth:`_step_fused` returns None).
+        #: avoidance's) with the avoidance on and a filter behind the estimate (not the held "sonar" estimate). Else,
+        #: or for input it does not take, the kernels one by one (:meth:`_step_fused` returns None).
         self._fused = (self.backend == "compiled" and self.avoid.backend == "compiled" and self.use_avoidance
                        and self.estimator != "sonar")
 
