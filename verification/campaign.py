@@ -1122,10 +1122,13 @@ def run_campaigns(gains: Sequence[GainSet], robot: RobotProfile, spec: CampaignS
     options : SimOptions, optional
         Simulator realism (default: everything on); e.g. a legacy sonar model for comparison.
     controller : callable
-        Controller factory ``(gains, robot, scenario)`` (default: the deployed stack).
+        Controller factory ``(gains, robot, scenario)`` (default: the deployed stack). It is called for every chunk,
+        on the thread or worker that runs the chunk, so it must return a new controller each call, as the built-in
+        factories do.
     executor : None, str, distributed.Client or executor, optional
-        Where the chunks run (:mod:`corridornav.verification.executor`): ``None`` in this process, a scheduler
-        address ``tcp://HOST:PORT`` or a ``distributed.Client`` on a Dask cluster.
+        Where the chunks run (:mod:`corridornav.verification.executor`): ``None`` in this process, a chunk per thread
+        (:class:`~corridornav.verification.executor.InProcessExecutor`; ``InProcessExecutor(1)`` one after the
+        other), a scheduler address ``tcp://HOST:PORT`` or a ``distributed.Client`` on a Dask cluster.
     chunk : int, optional
         Robots (runs x gain sets) per chunk, default :data:`DEFAULT_CHUNK`.
     keep_traces : bool, optional
