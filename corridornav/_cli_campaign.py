@@ -183,7 +183,7 @@ def register(sub: Any) -> None:
     c.add_argument("--connect-timeout", type=positive("campaign --connect-timeout"), default=10.0, metavar="S",
                    help="how long to wait for the scheduler, s (default 10)")
     c.add_argument("--chunk", type=count("campaign --chunk", 1), default=None, metavar="K",
-                   help="robots per chunk (default 256: about 5 s of work each on 2 cores)")
+                   help="robots per chunk (default 512, DEFAULT_CHUNK: a few seconds of work each on 2 cores)")
     c.add_argument("--safety-target", type=probability("campaign --safety-target"), default=None, metavar="P",
                    help="largest per-run failure probability deployed_safety accepts (default: the task's, 0.01)")
     c.add_argument("--out", default=None, metavar="DIR", help="write claim.json, failures.json and the first failed "

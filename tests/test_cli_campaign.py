@@ -60,6 +60,18 @@ def test_failing_runs_are_written_with_their_traces(tmp_path, capsys):
     assert set(manifest) >= {"claim.json", "failures.json", f"failures/run-{first['index']:06d}.npz"}
 
 
+def test_the_chunk_default_in_the_help_is_the_campaigns(capsys):
+    """``--help`` is built without importing the campaign module (lazy imports): the default it states must still be
+    the one ``run_campaigns`` uses."""
+    from corridornav.verification.campaign import DEFAULT_CHUNK
+
+    with pytest.raises(SystemExit) as info:
+        main(["campaign", "--help"])
+    assert info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"robots per chunk (default {DEFAULT_CHUNK}, DEFAULT_CHUNK" in text
+
+
 def test_threads_give_the_same_campaign(capsys):
     """``--threads 1`` (one chunk after the other) and ``--threads 2``: the same claim and campaign, and the executor
     line says which ran."""

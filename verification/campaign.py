@@ -925,13 +925,14 @@ def _record(chunk: CampaignChunk, res: SimResult, j: int) -> RunRecord:
 
 
 # --------------------------------------------------------------------------------- jobs and chunks
-#: Robots (runs x gain sets) per chunk when ``run_campaigns(chunk=None)``: on this project's 2-core reference
-#: machine a chunk of 256 paper-corridor robots takes about 5 s (measured with ``benchmarks/bench_campaign_scale.py``:
-#: 200-robot chunks took 4-5 s on a LocalCluster worker) and records about 0.11 GB of traces
-#: (:func:`corridornav.sim.runner.memory_estimate`), so the per-chunk overhead (controller set-up, a Dask round trip)
-#: stays small, the batch still vectorises (chunks of 50 robots cost 1.6x the CPU of chunks of 100) and memory stays
-#: bounded. The default 300-run campaign (20 runs per layout) gives one chunk per layout for up to 12 gain sets.
-DEFAULT_CHUNK = 256
+#: Robots (runs x gain sets) per chunk when ``run_campaigns(chunk=None)``. Measured with
+#: ``benchmarks/bench_campaign_scale.py --runs 4096 --no-cluster --no-sequential --chunk K`` on this project's 2-core
+#: reference machine (in-process, 2 threads): 215-248 runs/s with 256, 295-340 with 512, 327-348 with 1,024 robots.
+#: The per-period Python around the kernels is paid per chunk, so larger chunks pay less of it per robot. At 512 a
+#: paper-corridor chunk records about 0.22 GB of traces (:func:`corridornav.sim.runner.memory_estimate`; four threads'
+#: chunks at once stay under the 2 GiB recording budget) and takes a few seconds. The default 300-run campaign (60 runs
+#: per map) gives one chunk per map for up to 8 gain sets.
+DEFAULT_CHUNK = 512
 
 
 @dataclass(frozen=True)
