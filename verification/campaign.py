@@ -433,7 +433,7 @@ def _widest_gap(sc: Scenario | _Surfaces, centre: np.ndarray, normal: np.ndarray
 
 
 def _widest_gap_reference(sc: Scenario | _Surfaces, centre: np.ndarray, normal: np.ndarray, half_span: float,
-                          step: float = 0.01) -> float:
+                          step: float = _GAP_STEP) -> float:
     """:func:`_widest_gap` in numpy (its oracle)."""
     s = np.arange(-half_span, half_span + step, step)
     pts = centre[None, :] + s[:, None] * normal[None, :]
