@@ -44,9 +44,9 @@ def serial_kernels() -> Iterator[None]:
     """Within the block, this thread runs the single-threaded kernels whatever the batch size.
 
     For callers that run several batches at once on threads of their own (the in-process campaign executor,
-    :class:`corridornav.verification.executor.ThreadExecutor`): every kernel is compiled ``nogil``, so the threads
+    :class:`corridornav.verification.executor.InProcessExecutor`): every kernel is compiled ``nogil``, so the threads
     overlap, and numba's own thread pool stays out of it. The kernels give the same numbers either way (each robot's
-    result is computed by the same per-robot code; ``tests/sim/test_runner.py``).
+    result is computed by the same per-robot code; ``tests/verification/test_executor.py``).
     """
     before = getattr(_LOCAL, "serial", False)
     _LOCAL.serial = True

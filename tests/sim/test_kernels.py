@@ -221,3 +221,35 @@ def test_footprint_clearance_pruning_equals_every_distance(pioneer, seed):
     # the pruned minimum is the minimum over every surface (min is exact: the same element wins)
     assert got.tobytes() == ref.tobytes()
 
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_plant_searches_every_surface_a_sub_step_can_be_nearest(pioneer, seed):
+    """The plant's sub-steps search only the surfaces within ``d0 + 2 reach + radius`` of the period's start pose
+    (``_near_surfaces``): every pose the footprint can reach in the period (no point of it moving more than ``reach``)
+    has the same clearance against those as against every surface, bit for bit."""
+    segs, circs, poses, _ = _scene(seed, 300, 1, 0.0)
+    foot = np.ascontiguousarray(pioneer.footprint, dtype=float)
+    rad = pioneer.footprint_radius
+    work = np.empty((foot.shape[0], 2))
+    sbuf, cbuf = np.empty((segs.shape[0], 4)), np.empty((circs.shape[0], 3))
+    rng = np.random.default_rng(seed)
+    culled = checked = 0
+    for p in poses[:, 0]:
+        d0 = K.footprint_clearance_nb(p[0], p[1], p[2], foot, rad, segs, circs, work)
+        reach = rng.uniform(0.02, 0.15)
+        if not d0 <= reach:  # the plant searches only when a surface is within reach
+            continue
+        near_s, near_c = K._near_surfaces(p[0], p[1], d0 + 2.0 * reach + rad, segs, circs, sbuf, cbuf)
+        culled += near_s.shape[0] < segs.shape[0]
+        for _ in range(10):  # a translation and a turn that move no point of the footprint more than reach
+            a = rng.uniform(0.0, 1.0)
+            dth = (1 - a) * reach / rad * rng.uniform(-1.0, 1.0)
+            step = a * reach * rng.uniform(0.0, 1.0)
+            ang = rng.uniform(-math.pi, math.pi)
+            q = (p[0] + step * math.cos(ang), p[1] + step * math.sin(ang), p[2] + dth)
+            full = K.footprint_clearance_nb(*q, foot, rad, segs, circs, work)
+            part = K.footprint_clearance_nb(*q, foot, rad, near_s.copy(), near_c.copy(), work)
+            assert full == part
+            checked += 1
+    assert checked > 200 and culled > 10
