@@ -27,7 +27,7 @@ from corridornav.analysis.law import commands
 from ..robot import RobotProfile
 from ._kernels import avoidance_inputs, command_glue, info_arrays, law_commands, nees_2x2
 from .avoidance import Avoidance, AvoidanceSettings
-from .estimator import ESTIMATORS, Estimate, Estimator, EstimatorSettings, settings_from_kwargs
+from .estimator import ESTIMATORS, Estimate, Estimator, EstimatorSettings, _period_kernels, settings_from_kwargs
 from .fuzzy import FuzzyCovariance
 from .interface import Command, Mode, Observation, saturate
 
@@ -237,7 +237,7 @@ class Controller:
         if inputs is None:
             return None
         r, fresh, wheels, dt, tab = inputs
-        k = _period()
+        k = _period_kernels()
         ic, c, idx, front_idx, front_x, front_cos, c1, c2 = est_obj._kernel_args
         f = est_obj.filter
         corridor = self.mode is Mode.CORRIDOR
@@ -387,18 +387,6 @@ class Controller:
 _EMPTY = np.zeros(0)
 _EMPTY2 = np.zeros((0, 2))
 _NO_WITNESS = np.zeros((0, 0), dtype=bool)
-_PERIOD: list[Any] = []
-
-
-def _period() -> Any:
-    """The period in three compiled calls (imported on first use, then kept)."""
-    if not _PERIOD:
-        from . import _period_kernels as k
-
-        _PERIOD.append(k)
-    return _PERIOD[0]
-
-
 def _is_positive(v: Any) -> bool:
     try:
         f = float(v)
