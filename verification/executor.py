@@ -106,28 +106,45 @@ class InProcessExecutor:
                 return fn(item)
 
         pool = cf.ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="corridornav-chunk")
-        todo = iter(enumerate(items))
-        running: dict[Any, int] = {}
-
-        def submit_next() -> None:
-            nxt = next(todo, None)
-            if nxt is not None:
-                running[pool.submit(call, nxt[1])] = nxt[0]
-
-        for _ in range(self.threads):
-            submit_next()
         try:
-            while running:
-                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-                for fut in sorted(done, key=lambda f: running[f]):
-                    k = running.pop(fut)
-                    submit_next()
-                    yield k, fut.result()
+            # on an early stop the running items end at their next period; their results (or BatchCancelled) drop
+            yield from _bounded(lambda item: pool.submit(call, item), items, self.threads, on_stop=cancel.set)
         finally:
-            cancel.set()  # the running items stop at their next period; their results (or BatchCancelled) are dropped
-            for fut in running:
-                fut.cancel()
             pool.shutdown(wait=True)
+
+
+def _bounded(submit: Callable[[Any], Any], items: Sequence[Any], in_flight: int,
+             on_stop: Callable[[], Any] | None = None) -> Iterator[tuple[int, Any]]:
+    """Yield ``(position, result)`` of ``concurrent.futures`` futures as they complete, ``in_flight`` at most.
+
+    ``submit(item)`` returns a future; the next item is submitted as one completes, so a consumer that stops
+    iterating leaves at most ``in_flight`` items running. On the way out (done, an error, or the consumer gone)
+    ``on_stop`` is called and the futures not yet started are cancelled.
+    """
+    import concurrent.futures as cf
+
+    todo = iter(enumerate(items))
+    running: dict[Any, int] = {}
+
+    def submit_next() -> None:
+        nxt = next(todo, None)
+        if nxt is not None:
+            running[submit(nxt[1])] = nxt[0]
+
+    for _ in range(in_flight):
+        submit_next()
+    try:
+        while running:
+            done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: running[f]):
+                k = running.pop(fut)
+                submit_next()
+                yield k, fut.result()
+    finally:
+        if on_stop is not None:
+            on_stop()
+        for fut in running:
+            fut.cancel()
 
 
 def default_threads() -> int:
@@ -216,26 +233,8 @@ class ProcessExecutor:
         if self._pool is None:
             self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
                                                 initializer=_exit_with_parent, initargs=(os.getpid(),))
-        todo = iter(enumerate(items))
-        running: dict[Any, int] = {}
-
-        def submit_next() -> None:
-            nxt = next(todo, None)
-            if nxt is not None:
-                running[self._pool.submit(fn, nxt[1])] = nxt[0]
-
-        for _ in range(self.workers):
-            submit_next()
-        try:
-            while running:
-                done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-                for fut in sorted(done, key=lambda f: running[f]):
-                    k = running.pop(fut)
-                    submit_next()
-                    yield k, fut.result()
-        finally:
-            for fut in running:
-                fut.cancel()
+        pool = self._pool
+        yield from _bounded(lambda item: pool.submit(fn, item), items, self.workers)
 
     def close(self) -> None:
         """Shut the worker processes down."""

@@ -437,6 +437,17 @@ class Estimator:
                 raise ValueError(f"Observation.true_state: expected shape ({self.n}, 2), got shape {ts.shape}")
         return r, fresh, w, dt
 
+    def _common_arrays(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(ranges, fresh, wheel_speeds)`` if they are numpy arrays of the common case (float64, bool, float64) and of
+        this estimator's shapes; None otherwise (the values are not looked at)."""
+        r, fresh, w = obs.ranges, obs.fresh, obs.wheel_speeds
+        shape = (self.n, self.robot.sonar.n)
+        if (type(r) is np.ndarray and type(fresh) is np.ndarray and type(w) is np.ndarray
+                and r.dtype == np.float64 and fresh.dtype == np.bool_ and w.dtype == np.float64
+                and r.shape == shape and fresh.shape == shape and w.shape == (self.n, 2)):
+            return r, fresh, w
+        return None
+
     def _checked_arrays(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The compiled backend's check of the common case: float64 readings and wheel speeds, bool ``fresh``, of the
         right shapes, readings neither negative nor infinite, wheel speeds finite (one compiled pass,
@@ -444,12 +455,10 @@ class Estimator:
         of :func:`.check_ranges` and :func:`.check_wheel_speeds`."""
         if self.backend != "compiled":
             return None
-        r, fresh, w = obs.ranges, obs.fresh, obs.wheel_speeds
-        shape = (self.n, self.robot.sonar.n)
-        if not (type(r) is np.ndarray and type(fresh) is np.ndarray and type(w) is np.ndarray
-                and r.dtype == np.float64 and fresh.dtype == np.bool_ and w.dtype == np.float64
-                and r.shape == shape and fresh.shape == shape and w.shape == (self.n, 2)):
+        arrays = self._common_arrays(obs)
+        if arrays is None:
             return None
+        r, fresh, w = arrays
         return (r, fresh, w) if _estimator_kernels().observation_ok(r, w) else None
 
     def _measure(self, r: np.ndarray) -> tuple[SonarState, dict[str, SonarState]]:
@@ -537,12 +546,10 @@ class Estimator:
         it; None for anything else (then :meth:`step` runs and names what is wrong)."""
         if self.backend != "compiled" or self.n == 0 or not isinstance(obs, Observation):
             return None
-        r, fresh, w = obs.ranges, obs.fresh, obs.wheel_speeds
-        shape = (self.n, self.robot.sonar.n)
-        if not (type(r) is np.ndarray and type(fresh) is np.ndarray and type(w) is np.ndarray
-                and r.dtype == np.float64 and fresh.dtype == np.bool_ and w.dtype == np.float64
-                and r.shape == shape and fresh.shape == shape and w.shape == (self.n, 2)):
+        arrays = self._common_arrays(obs)
+        if arrays is None:
             return None
+        r, fresh, w = arrays
         try:
             t = float(obs.t)
         except (TypeError, ValueError):

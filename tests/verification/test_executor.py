@@ -123,15 +123,21 @@ def test_every_random_quantity_depends_on_the_seed_alone(sonar, robot):
     assert not np.array_equal(whole[0].odometry, whole[1].odometry)  # the streams do differ between seeds
 
 
-@pytest.mark.slow
-def test_an_interrupt_keeps_the_completed_chunks(whole):
+def _interrupt_at(n):
+    """A progress callback that raises KeyboardInterrupt (as Ctrl-C would) on its ``n``-th call."""
     calls = []
 
     def progress(text):
         calls.append(text)
-        if len(calls) == 3:
+        if len(calls) == n:
             raise KeyboardInterrupt
 
+    return progress
+
+
+@pytest.mark.slow
+def test_an_interrupt_keeps_the_completed_chunks(whole):
+    progress = _interrupt_at(3)
     chunks = campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=4)
     with pytest.raises(CampaignInterrupted, match="campaign interrupted after") as info:
         # one after the other: the three completed chunks are the first three
@@ -158,13 +164,7 @@ def test_threads_equal_one_after_the_other_and_an_interrupt_keeps_what_completed
             assert _records(a) == _records(b)
             for r in a.runs:
                 _same_run(a.trace(r.index), b.trace(r.index))
-    calls = []
-
-    def progress(text):
-        calls.append(text)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-
+    progress = _interrupt_at(3)
     chunks = campaign_chunks([PAPER, STIFF], ROBOT, SPEC, chunk=3)
     with pytest.raises(CampaignInterrupted) as info:
         run_campaigns([PAPER, STIFF], ROBOT, SPEC, progress=progress, chunk=3, executor=InProcessExecutor(2))
