@@ -4,8 +4,8 @@
 
 Prints:
 0. the targets of issue 12 in one run: the estimated-state stack (the deployed ``Controller``) at N = 1,000 in
-   paper-corridor-clear in robot-steps/s beside the machine's limit as estimated here (measured scalar flop rate /
-   flops counted per robot-step) and their ratio; us per period at N = 1, with the deployed controller and with a
+   paper-corridor-clear in robot-steps/s beside the machine's limit as estimated here (the flops and the libm
+   calls counted per robot-step, each at the rate measured in the same run) and their ratio; us per period at N = 1, with the deployed controller and with a
    constant command (the simulator's own share); ``corridornav simulate --scenario paper-corridor`` after the JIT;
    the batch against a naive per-robot Python loop of single runs; IR-SIM's single-robot step where ``ir-sim`` is
    installed (``pip install -e '.[bench]'``; an optional peer, skipped with a message otherwise). What is compared:
@@ -169,15 +169,52 @@ def _flop_rate() -> float:
     return n * m * 8 / t
 
 
-def _wedge_edges(robot, scenario, reach: float) -> tuple[int, float]:
-    """Segments within ``reach`` of the start and the mean number of them in a transducer's cone wedge (the edges
-    the sonar kernel casts each ray against, ``sim/_kernels.py`` ``_wedge_edges``), at the start pose, all 16."""
+def _transcendental_rates() -> tuple[float, float]:
+    """Calls/s of libm's ``sin``/``cos`` and of ``hypot``/``atan2`` this machine sustains in compiled code on all numba
+    threads (the functions the kernels call most; a flop count leaves them out, and each costs tens of flops)."""
+    from numba import njit, prange
+
+    @njit(parallel=True, cache=False)
+    def trig(n, m):  # pragma: no cover - compiled
+        out = np.empty(n)
+        for i in prange(n):
+            s, v = 0.0, 1.0 + i * 1e-6
+            for j in range(m):
+                s += math.cos(v + j * 1e-4) + math.sin(v - j * 1e-4)
+            out[i] = s
+        return out
+
+    @njit(parallel=True, cache=False)
+    def polar(n, m):  # pragma: no cover - compiled
+        out = np.empty(n)
+        for i in prange(n):
+            s, v = 0.0, 1.0 + i * 1e-6
+            for j in range(m):
+                s += math.hypot(v, j * 1e-4) + math.atan2(v - j * 1e-4, v)
+            out[i] = s
+        return out
+
+    n, m = 64, 20_000
+    rates = []
+    for fn in (trig, polar):
+        fn(2, 10)
+        t, _ = _t(lambda fn=fn: fn(n, m), repeat=3)
+        rates.append(n * m * 2 / t)
+    return rates[0], rates[1]
+
+
+def _in_cone(robot, scenario, reach: float) -> tuple[int, float, int, float, float]:
+    """At the start pose, over the 16 transducers: the segments within ``reach`` of the start and the mean number of them
+    in a transducer's cone wedge (the edges the sonar kernel casts each ray against, ``sim/_kernels.py``
+    ``_wedge_edges``); the vertices (segment ends) within reach and the mean numbers of them in the wedge and in the
+    cone (``_vertices``: a distance each in the wedge, a bearing each in the cone)."""
     segs = np.asarray(scenario.segments)
     x0, y0, th0 = scenario.start
     near = [s for s in segs if np.hypot(*(np.clip([x0, y0], np.minimum(s[:2], s[2:]), np.maximum(s[:2], s[2:])) -
                                           [x0, y0])) <= reach]
+    verts = {(float(v[0]), float(v[1])) for s in segs for v in (s[:2], s[2:]) if math.hypot(v[0] - x0, v[1] - y0) <= reach}
     a = robot.sonar.beam_width / 2
-    counts = []
+    counts, in_wedge, in_cone = [], [], []
     for px, py, pth in robot.sonar.poses:
         ox, oy = x0 + math.cos(th0) * px - math.sin(th0) * py, y0 + math.sin(th0) * px + math.cos(th0) * py
         ax = th0 + pth
@@ -189,31 +226,49 @@ def _wedge_edges(robot, scenario, reach: float) -> tuple[int, float]:
             ahead = math.cos(ax) * p[:, 0] + math.sin(ax) * p[:, 1]
             k += not (np.all(left > 0) or np.all(right < 0) or np.all(ahead < 0))
         counts.append(k)
-    return len(near), float(np.mean(counts))
+        off = [abs(math.remainder(math.atan2(vy - oy, vx - ox) - ax, 2 * math.pi)) for vx, vy in verts]
+        in_wedge.append(sum(o <= a for o in off))
+        in_cone.append(sum(o <= a and math.hypot(vx - ox, vy - oy) <= robot.sonar.range_max
+                           for o, (vx, vy) in zip(off, verts, strict=True)))
+    return len(near), float(np.mean(counts)), len(verts), float(np.mean(in_wedge)), float(np.mean(in_cone))
 
 
-def _flops_per_robot_step(robot, scenario, n_sub: int) -> tuple[float, str]:
-    """Floating-point operations one robot-step needs, counted from the map and the firing schedule.
+#: transcendental calls of the controller's period per robot, counted in design/stack/_*kernels.py: eq. (18)'s three
+#: arcsines, the law's and the filter's sines and cosines of phi (5), odometry's (2), the avoidance's bearings and
+#: rotations of its remembered points and gaps (about 10)
+_CONTROLLER_TRIG = 20
 
-    Ray cast: the per-robot cull (4 per map segment, 12 per segment within reach), per fired transducer the wedge
-    test (12 per segment within reach), its rays x (11 per edge in the cone's wedge + 15 per circle), and the
+
+def _cost_per_robot_step(robot, scenario, n_sub: int) -> tuple[float, float, float, str]:
+    """The arithmetic one robot-step needs, counted from the map and the firing schedule: ``(flops, sin/cos calls,
+    hypot/atan2 calls, how)``.
+
+    Flops. Ray cast: the per-robot cull (4 per map segment, 12 per segment within reach), per fired transducer the
+    wedge test (12 per segment within reach), its rays x (11 per edge in the cone's wedge + 15 per circle), and the
     vertices (8 x 2 per segment within reach); plant: sub-steps x 40 (unicycle, acceleration limits, encoders);
-    controller: 600 (sonar states, Table 1, 2x2 filter, gate, avoidance, law). A model, not a measurement: it is
-    what the arithmetic of the kernels' algorithm costs without overheads (culling included, so a faster algorithm
-    does not pass for a better use of the machine).
+    controller: 600 (sonar states, Table 1, 2x2 filter, gate, avoidance, law).
+    Transcendentals (``sim/_kernels.py``): per robot the cull's distances (2 per fired transducer, 1 per vertex within
+    reach) and the cone's half-angle (3); per fired transducer its pose and axis (4 sin/cos), each ray's direction
+    (2 sin/cos), a distance per vertex in the wedge and a bearing per vertex in the cone; the plant's 3 sin/cos per
+    sub-step; the controller's :data:`_CONTROLLER_TRIG`.
+    A model, not a measurement: what the kernels' algorithm costs without overheads (culling included, so a faster
+    algorithm does not pass for a better use of the machine).
     """
     from corridornav.sim.sonar import SonarModel, SonarOptions
 
     sm = SonarModel(robot.sonar, SonarOptions(), robot.dt, n_sub)
     fired = float(np.mean([len(sm.schedule(k)[0]) for k in range(64)]))
-    n_seg, n_wedge = _wedge_edges(robot, scenario, robot.sonar.range_max + 0.5)
+    n_seg, n_wedge, n_vert, v_wedge, v_cone = _in_cone(robot, scenario, robot.sonar.range_max + 0.5)
     n_circ = len(scenario.circles)
     rays = int(SonarOptions().n_rays)
     cull = 4 * len(scenario.segments) + 12 * n_seg
     cast = cull + fired * (12 * n_seg + rays * (11 * n_wedge + 15 * n_circ) + 8 * 2 * n_seg)
-    total = cast + 40 * n_sub + 600
-    return total, (f"{fired:.1f} transducers x {rays} rays x {n_wedge:.1f} edges in the cone's wedge of {n_seg} "
-                   f"segments in reach + {n_circ} circles, {n_sub} plant sub-steps, controller")
+    flops = cast + 40 * n_sub + 600
+    trig = 3 + fired * (4 + 2 * rays) + 3 * n_sub + _CONTROLLER_TRIG
+    polar = 2 * fired + n_vert + fired * (v_wedge + v_cone)
+    return flops, trig, polar, (f"{fired:.1f} transducers x {rays} rays x {n_wedge:.1f} edges in the cone's wedge of "
+                                f"{n_seg} segments in reach + {n_circ} circles, {v_cone:.1f} of {n_vert} vertices in "
+                                f"the cone, {n_sub} plant sub-steps, controller")
 
 
 def _naive_loop(scenario, robot, gains, seeds, starts, duration) -> tuple[float, int]:
@@ -318,14 +373,16 @@ def bench_targets(quick: bool) -> None:
     t_b, b = _t(lambda: simulate_batch(sc, r, g, seeds=list(range(N)), start_poses=starts, duration=dur), repeat=2)
     steps = int(np.sum(b.length))
     rate = steps / t_b
-    flops, how = _flops_per_robot_step(r, sc, 10)
+    flops, trig, polar, how = _cost_per_robot_step(r, sc, 10)
     peak = _flop_rate()
-    limit = peak / flops
+    trig_rate, polar_rate = _transcendental_rates()
+    limit = 1.0 / (flops / peak + trig / trig_rate + polar / polar_rate)
     print("0. issue 12 targets (estimated-state stack: the deployed Controller, estimator + avoidance + law)")
     print(f"   N = {N}, paper-corridor-clear, {dur:g} s (best of 2): {rate:,.0f} robot-steps/s (goal >= 500,000)")
-    print(f"   machine limit (estimate): {peak / 1e9:.1f} GFLOP/s scalar float64 on {os.cpu_count()} cores (measured) / "
-          f"{flops:,.0f} flops per robot-step ({how}) = {limit:,.0f} robot-steps/s; "
-          f"ratio {rate / limit:.0%} (goal >= 60 %)")
+    print(f"   machine limit (estimate, all {os.cpu_count()} cores, rates measured now): {flops:,.0f} flops at "
+          f"{peak / 1e9:.1f} GFLOP/s + {trig:.0f} sin/cos at {trig_rate / 1e6:,.0f}M/s + {polar:.0f} hypot/atan2 at "
+          f"{polar_rate / 1e6:,.0f}M/s per robot-step ({how}) = {limit:,.0f} robot-steps/s; "
+          f"ratio {rate / limit:.0%} (goal >= 60 %; the flops alone would allow {peak / flops:,.0f})")
     simulate(sc, r, g, duration=1.0)
     t1, res = _t(lambda: simulate(sc, r, g, seed=0), repeat=3)
     per1 = t1 / len(res.t)
