@@ -5,8 +5,9 @@
 Prints:
 0. the targets of issue 12 in one run: the estimated-state stack (the deployed ``Controller``) at N = 1,000 in
    paper-corridor-clear in robot-steps/s beside the machine's limit as estimated here (the flops and the libm
-   calls counted per robot-step, each at the rate measured in the same run) and their ratio; us per period at N = 1, with the deployed controller and with a
-   constant command (the simulator's own share); ``corridornav simulate --scenario paper-corridor`` after the JIT;
+   calls counted per robot-step, each at the rate measured in the same run) and their ratio; us per period at
+   N = 1, with the deployed controller and with a constant command (the simulator's own share);
+   ``corridornav simulate --scenario paper-corridor`` after the JIT;
    the batch against a naive per-robot Python loop of single runs; IR-SIM's single-robot step where ``ir-sim`` is
    installed (``pip install -e '.[bench]'``; an optional peer, skipped with a message otherwise). What is compared:
    IR-SIM steps one differential-drive robot (unicycle kinematics, collision check against the map) with a 16-beam
