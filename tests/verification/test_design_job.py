@@ -15,9 +15,9 @@ def run(*args, cwd=None):
 
 
 @pytest.mark.slow
-def test_design_default_writes_everything(tmp_path, capsys):
-    out = tmp_path / "out dir"
-    rc = main(["design", "--out", str(out), "--campaign", "8", "--quiet"])
+@pytest.mark.xdist_group("design")
+def test_design_default_writes_everything(default_design, tmp_path):
+    out, rc, term = default_design
     names = {p.name for p in out.iterdir()}
     assert {"gains.toml", "report.html", "report.md", "report.json", "runs"} <= names
     data = json.loads((out / "report.json").read_text())
@@ -44,7 +44,6 @@ def test_design_default_writes_everything(tmp_path, capsys):
     assert not any(p.name.startswith(".corridornav-design-") for p in out.iterdir())  # staging removed
     camp = json.loads((out / "runs" / "campaign.json").read_text())
     assert set(camp) == {data["gains"]["name"], "paper"} and len(camp["paper"]["runs"]) == 8
-    term = capsys.readouterr().out
     assert term.index("Verdict at a glance") < term.index("Deployed safety") < term.index("Analytic claims")
     assert term.index("Analytic claims") < term.index("settling")
     # the written gains verify with the CLI
@@ -64,13 +63,13 @@ def _without_times(x):
 
 
 @pytest.mark.slow
-def test_design_on_worker_processes_equals_in_process(tmp_path):
+@pytest.mark.xdist_group("design")
+def test_design_on_worker_processes_equals_in_process(default_design, tmp_path):
     """With --workers 2 the paper's campaign, verification and scenarios run on the pool while the candidates are
-    tuned, and the designed gains' scenarios on the pool after: every result equals the in-process run."""
-    outs = {}
-    for w in ("1", "2"):
-        outs[w] = tmp_path / f"w{w}"
-        assert main(["design", "--out", str(outs[w]), "--campaign", "8", "--quiet", "--workers", w]) == 1
+    tuned, and the designed gains' scenarios on the pool after: every result equals the in-process run (the default
+    with 8 runs, the shared design)."""
+    outs = {"1": default_design[0], "2": tmp_path / "w2"}
+    assert main(["design", "--out", str(outs["2"]), "--campaign", "8", "--quiet", "--workers", "2"]) == 1
     data = {w: json.loads((o / "report.json").read_text()) for w, o in outs.items()}
     assert "campaign of the paper's gains (background)" in data["2"]["timing"]
     assert "campaign of the paper's gains (background)" not in data["1"]["timing"]

@@ -1,8 +1,10 @@
 """Output directories owned by the tool: refused when foreign or hand-edited, stale files removed, one run at a time."""
 
 import json
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from corridornav.analysis import ConfigError
@@ -119,29 +121,35 @@ def test_check_output_file_names_the_flag(tmp_path):
         check_output_file("", "--json")
 
 
-@pytest.mark.slow
-def test_design_rerun_without_campaign_removes_the_campaign_files(tmp_path):
-    d = tmp_path / "out"
-
-    def design(n):
-        return subprocess.run([sys.executable, "-m", "corridornav", "design", "--out", str(d), "--quiet",
-                               "--campaign", str(n)], capture_output=True, text=True, timeout=900, cwd=tmp_path)
-
-    r = design(2)
-    assert r.returncode in (0, 1), r.stderr
-    assert (d / "runs" / "campaign.json").exists()
-    r = design(0)
-    assert r.returncode in (0, 1), r.stderr
-    assert not (d / "runs" / "campaign.json").exists() and (d / "gains.toml").exists()
-
-
-@pytest.mark.slow
-def test_design_into_a_relative_out(tmp_path):
-    # the default --out is relative ("corridornav-design"): the files land there once, the manifest lists them
-    r = subprocess.run([sys.executable, "-m", "corridornav", "design", "--out", "rel-out", "--quiet", "--campaign", "0"],
-                       capture_output=True, text=True, timeout=900, cwd=tmp_path)
-    assert r.returncode == 1, r.stderr  # --campaign 0: deployed_safety is undecided
+def test_a_relative_out_is_written_once_with_relative_names(tmp_path, monkeypatch):
+    # the design job's default --out is relative ("corridornav-design"): the files land there once, the manifest
+    # lists them by their names inside it
+    monkeypatch.chdir(tmp_path)
+    write_run(Path("rel-out"), {"gains.toml": "a", "runs/campaign.json": "{}"})
     d = tmp_path / "rel-out"
     assert (d / "gains.toml").is_file() and not (d / "rel-out").exists()
-    manifest = json.loads((d / ".corridornav-out.json").read_text())
-    assert "gains.toml" in manifest["files"] and all(not k.startswith("rel-out") for k in manifest["files"])
+    assert set(json.loads((d / MANIFEST_NAME).read_text())["files"]) == {"gains.toml", "runs/campaign.json"}
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("design")
+def test_design_rerun_into_a_relative_out_without_campaign_removes_the_campaign_files(default_design, tmp_path,
+                                                                                       monkeypatch, capsys):
+    # a design's directory (the shared one, with its campaign), re-run from its parent by a relative --out and
+    # --campaign 0: the campaign's files go, the new ones land in it once and the manifest names them inside it
+    # (the re-run tunes the candidates of one caution, not two, to keep it short)
+    from corridornav.verification import design_job
+
+    from corridornav.cli import main
+
+    monkeypatch.setattr(design_job, "DESIGN_CAUTIONS", (0.4,))
+    d = tmp_path / "rel-out"
+    shutil.copytree(default_design[0], d)
+    assert (d / "runs" / "campaign.json").exists()
+    monkeypatch.chdir(tmp_path)
+    rc = main(["design", "--out", "rel-out", "--quiet", "--campaign", "0"])
+    assert rc == 1, capsys.readouterr().err  # --campaign 0: deployed_safety is undecided
+    assert not (d / "runs" / "campaign.json").exists() and (d / "gains.toml").is_file() and not (d / "rel-out").exists()
+    manifest = json.loads((d / MANIFEST_NAME).read_text())
+    assert "gains.toml" in manifest["files"] and "runs/campaign.json" not in manifest["files"]
+    assert all(not k.startswith("rel-out") for k in manifest["files"])
