@@ -176,30 +176,21 @@ def _transcendental_rates() -> tuple[float, float]:
     from numba import njit, prange
 
     @njit(parallel=True, cache=False)
-    def trig(n, m):  # pragma: no cover - compiled
+    def calls(n, m, polar):  # pragma: no cover - compiled
         out = np.empty(n)
         for i in prange(n):
             s, v = 0.0, 1.0 + i * 1e-6
             for j in range(m):
-                s += math.cos(v + j * 1e-4) + math.sin(v - j * 1e-4)
-            out[i] = s
-        return out
-
-    @njit(parallel=True, cache=False)
-    def polar(n, m):  # pragma: no cover - compiled
-        out = np.empty(n)
-        for i in prange(n):
-            s, v = 0.0, 1.0 + i * 1e-6
-            for j in range(m):
-                s += math.hypot(v, j * 1e-4) + math.atan2(v - j * 1e-4, v)
+                a, b = v + j * 1e-4, v - j * 1e-4
+                s += (math.hypot(v, a) + math.atan2(b, v)) if polar else (math.cos(a) + math.sin(b))
             out[i] = s
         return out
 
     n, m = 64, 20_000
     rates = []
-    for fn in (trig, polar):
-        fn(2, 10)
-        t, _ = _t(lambda fn=fn: fn(n, m), repeat=3)
+    for polar in (False, True):
+        calls(2, 10, polar)
+        t, _ = _t(lambda polar=polar: calls(n, m, polar), repeat=3)
         rates.append(n * m * 2 / t)
     return rates[0], rates[1]
 
